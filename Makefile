@@ -1,0 +1,64 @@
+# Every target creates or reuses .venv and installs the pinned dependencies itself.
+# CONFIG picks a training preset (cpu-smoke: the small embedded default; gpu: the
+# real run). OBJECTS=DIR evaluates any folder of user meshes.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+CLI := $(VENV)/bin/second-grasp
+STAMP := $(VENV)/.installed
+CONFIG ?= cpu-smoke
+RUN_DIR ?= runs/$(CONFIG)
+OBJECTS ?=
+ARGS ?=
+PYTEST_ARGS ?=
+
+.PHONY: help venv test train eval objects render contact ik ablate \
+        bench bench-objects bench-contact bench-ik bench-env clean
+
+help:
+	@echo "make train    # whole pipeline (objects, renders, contact maps, IK, PPO, eval) on CONFIG=$(CONFIG)"
+	@echo "make eval     # evaluate the exported policy of RUN_DIR (OBJECTS=DIR for your meshes)"
+	@echo "make test     # unit tests"
+	@echo "make objects render contact ik   # one stage (cached)"
+	@echo "make bench    # all benchmarks (bench-objects bench-contact bench-ik bench-env)"
+	@echo "make ablate   # the paper's ablation table"
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade "pip>=24"
+	$(PY) -m pip install --quiet -e ".[test]"
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -q $(PYTEST_ARGS) tests
+
+train: $(STAMP)
+	$(CLI) pipeline --config $(CONFIG) --run-dir $(RUN_DIR) $(ARGS)
+
+eval: $(STAMP)
+	$(CLI) eval --config $(CONFIG) --run-dir $(RUN_DIR) $(if $(OBJECTS),--objects $(OBJECTS)) $(ARGS)
+
+objects render contact ik: $(STAMP)
+	$(CLI) pipeline --config $(CONFIG) --run-dir $(RUN_DIR) --until $@ $(ARGS)
+
+ablate: $(STAMP)
+	$(CLI) ablate --config $(CONFIG) --run-dir $(RUN_DIR) $(ARGS)
+
+bench: bench-objects bench-contact bench-ik bench-env
+
+bench-objects: $(STAMP)
+	$(PY) -m second_grasp_jax.objects.bench $(ARGS)
+
+bench-contact: $(STAMP)
+	$(PY) -m second_grasp_jax.contact.bench $(ARGS)
+
+bench-ik: $(STAMP)
+	$(PY) -m second_grasp_jax.ik.bench $(ARGS)
+
+bench-env: $(STAMP)
+	$(PY) -m second_grasp_jax.envs.bench $(ARGS)
+
+clean:
+	rm -rf runs .pytest_cache

@@ -1,0 +1,34 @@
+"""Compatibility shims, kept in one place.
+
+brax 0.14.2 calls `jax.device_put_replicated`, which jax 0.10 removed. `install()`
+defines it (stack the leaves along a new leading device axis, then shard that axis
+over the given devices) when it is absent. Call it before `brax.training` runs;
+`second_grasp_jax.train` does so on import.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def _device_put_replicated(x, devices):
+  """Replicates pytree `x` along a new leading axis of size len(devices)."""
+  devices = list(devices)
+  n = len(devices)
+
+  def stack(leaf):
+    leaf = jnp.asarray(leaf)
+    stacked = jnp.broadcast_to(leaf[None], (n,) + leaf.shape)
+    if n == 1:
+      return jax.device_put(stacked, devices[0])
+    mesh = jax.sharding.Mesh(np.array(devices), ("d",))
+    spec = jax.sharding.PartitionSpec("d")
+    return jax.device_put(stacked, jax.sharding.NamedSharding(mesh, spec))
+
+  return jax.tree_util.tree_map(stack, x)
+
+
+def install() -> None:
+  """Defines missing JAX APIs that pinned dependencies still call. Idempotent."""
+  if not hasattr(jax, "device_put_replicated"):
+    jax.device_put_replicated = _device_put_replicated

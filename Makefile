@@ -32,7 +32,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 test: $(STAMP)
-	$(PY) -m pytest -q $(PYTEST_ARGS) tests
+	$(PY) -m pytest -q --durations=15 $(PYTEST_ARGS) tests
 
 train: $(STAMP)
 	$(CLI) pipeline --config $(CONFIG) --run-dir $(RUN_DIR) $(ARGS)

@@ -1,0 +1,226 @@
+"""The one training/pipeline config: data stages, env, PPO, networks, eval.
+
+`default_config(preset)` returns a locked `ConfigDict` for a preset:
+
+- `cpu-smoke`: the embedded default of `make train`; a handful of procedural
+  objects, a few thousand PPO steps. The whole pipeline, compile included,
+  finishes on a 2-core CPU in minutes and leaves a checkpoint, an exported policy
+  and an evaluation report. Its numbers mean nothing beyond "it runs".
+- `gpu`: the real run (one or more GPUs): 8192 envs, unroll 20, Playground-like
+  PPO hyperparameters (peers.md), (512, 256, 128) policy.
+
+Override any value by dotted key: `--set ppo.num_envs=4096`. The PPO section's
+keys are Brax's own `ppo.train` argument names, so `ppo.brax_kwargs` maps them
+one to one in a single place.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from second_grasp_jax import config as cfglib
+
+PRESETS = ("cpu-smoke", "gpu")
+
+# Stage configs are owned by their stages; they are embedded here (when the stage
+# is installed) so that `--set contact.<key>=...` reaches them and so that their
+# values enter the stage fingerprints.
+_STAGE_DEFAULTS = {
+    "render": ("second_grasp_jax.contact.render", "default_config"),
+    "contact": ("second_grasp_jax.contact.maps", "default_config"),
+    "ik": ("second_grasp_jax.ik.pipeline", "default_config"),
+}
+
+
+def _stage_default(name: str) -> dict[str, Any]:
+  module_name, attr = _STAGE_DEFAULTS[name]
+  try:
+    module = importlib.import_module(module_name)
+  except ModuleNotFoundError as e:
+    if e.name and module_name.startswith(e.name):
+      return {}  # the stage has not landed in this checkout
+    raise
+  fn = getattr(module, attr, None)
+  return fn().to_dict() if fn is not None else {}
+
+
+def _base() -> dict[str, Any]:
+  return {
+      "name": "base",
+      "seed": 0,
+      "hand": "shadow",
+      "objects": {
+          # Procedural objects (objects.make_dataset) unless `import_dir` is set.
+          "n_per_category": 1,
+          "seed": 0,
+          "categories": (),  # empty: every category
+          "import_dir": "",  # a folder of user meshes (objects.import_meshes)
+          "import_scale": 0.0,  # 0: keep the importer's default scaling
+      },
+      "render": _stage_default("render"),
+      "contact": _stage_default("contact"),
+      "ik": _stage_default("ik"),
+      "env": {
+          "name": "grasp_lift",
+          # Dotted overrides passed to envs.load(name, config_overrides=...),
+          # as "key=value" strings (the env's own config keys).
+          "overrides": (),
+          # Reward guidance switches (the paper's ablation): pseudo pose,
+          # contact-conditioned term. The env config keys they set:
+          "use_pose_reward": True,
+          "use_contact_reward": True,
+          "pose_reward_key": "reward_config.scales.pose",
+          "contact_reward_key": "reward_config.scales.contact",
+      },
+      "ppo": {
+          # Brax ppo.train argument names (see ppo.brax_kwargs).
+          "num_timesteps": 1_000_000,
+          "num_envs": 256,
+          "episode_length": 200,
+          "action_repeat": 1,
+          "unroll_length": 20,
+          "batch_size": 256,
+          "num_minibatches": 8,
+          "num_updates_per_batch": 4,
+          "learning_rate": 3e-4,
+          "entropy_cost": 1e-2,
+          "discounting": 0.99,
+          "gae_lambda": 0.95,
+          "clipping_epsilon": 0.2,
+          "reward_scaling": 1.0,
+          "normalize_observations": True,
+          "max_grad_norm": 1.0,
+          "vf_loss_coefficient": 0.5,
+          "normalize_advantage": True,
+          "bootstrap_on_timeout": False,
+          # "" (constant) or "ADAPTIVE_KL" (UniDexGrasp's adaptive schedule).
+          "learning_rate_schedule": "",
+          "desired_kl": 0.016,
+          "num_resets_per_eval": 0,
+          "max_devices_per_host": 0,  # 0: every local device
+      },
+      "network": {
+          "policy_hidden_layer_sizes": (512, 256, 128),
+          "value_hidden_layer_sizes": (512, 256, 128),
+          "activation": "swish",  # swish | elu | relu | tanh
+          "policy_obs_key": "state",
+          "value_obs_key": "privileged_state",
+      },
+      "train": {
+          # Checkpoints are written every num_timesteps / num_checkpoints steps
+          # (one Brax "epoch"); a killed run loses at most one interval.
+          "num_checkpoints": 10,
+          "keep_checkpoints": 3,
+          # Progress/TensorBoard logging interval in env steps (0: 1/50 of the run).
+          "log_every_steps": 0,
+          # Training metric used as the training-time success rate: an env
+          # metric that is 1 on the step the success rule first holds, so its
+          # episode sum is 0 or 1 and its mean over episodes is a rate.
+          "success_metric": "success",
+      },
+      "eval": {
+          "splits": ("train", "test_seen", "test_unseen"),
+          "seeds": (0, 1),
+          "episodes_per_object": 4,  # per (object, intent) and seed
+          "max_envs": 256,  # rollouts per jitted batch
+          "success_radius": 0.05,  # m, object to lift goal
+          "success_steps": 20,  # consecutive steps (the paper's rule)
+          "isr_threshold": 0.04,  # m, SAD threshold of ISR
+          "confidence": 0.95,
+          "bootstrap_samples": 2000,
+          "num_videos": 2,
+          "video_fps": 30,
+          "video_size": (240, 320),  # (H, W)
+      },
+      "ablate": {
+          # Variant name -> dotted overrides of this config.
+          "variants": {
+              "task_only": ("env.use_pose_reward=False",
+                            "env.use_contact_reward=False"),
+              "pseudo_pose": ("env.use_contact_reward=False",
+                              "contact.use_geometric_refinement=False"),
+              "contact_map": ("contact.use_geometric_refinement=False",),
+              "sgcr": (),
+          },
+          "num_timesteps": 0,  # 0: the preset's ppo.num_timesteps
+      },
+  }
+
+
+def _cpu_smoke(d: dict[str, Any]) -> None:
+  d["name"] = "cpu-smoke"
+  d["objects"].update(n_per_category=1)
+  d["ppo"].update(num_timesteps=4096, num_envs=16, episode_length=64,
+                  unroll_length=8, batch_size=16, num_minibatches=4,
+                  num_updates_per_batch=2)
+  d["network"].update(policy_hidden_layer_sizes=(64, 64),
+                      value_hidden_layer_sizes=(64, 64))
+  d["train"].update(num_checkpoints=4)
+  d["eval"].update(seeds=(0,), episodes_per_object=2, max_envs=16,
+                   num_videos=1, video_size=(120, 160))
+  d["ablate"].update(num_timesteps=2048)
+
+
+def _gpu(d: dict[str, Any]) -> None:
+  d["name"] = "gpu"
+  d["objects"].update(n_per_category=20)
+  # Playground LEAP-like settings (peers.md): 8192 envs, unroll 20-40, 32
+  # minibatches, 4 updates per batch, gamma 0.99, lr 3e-4, entropy 1e-2.
+  d["ppo"].update(num_timesteps=400_000_000, num_envs=8192, episode_length=200,
+                  unroll_length=20, batch_size=256, num_minibatches=32,
+                  num_updates_per_batch=4)
+  d["network"].update(policy_hidden_layer_sizes=(512, 256, 128),
+                      value_hidden_layer_sizes=(1024, 512, 256))
+  d["train"].update(num_checkpoints=40)
+  d["eval"].update(seeds=(0, 1, 2), episodes_per_object=16, max_envs=4096,
+                   num_videos=4)
+  d["ablate"].update(num_timesteps=100_000_000)
+
+
+def default_config(preset: str = "cpu-smoke") -> cfglib.ConfigDict:
+  """Returns the locked config of a preset.
+
+  Raises:
+    ValueError: naming `preset` when it is not one of PRESETS.
+  """
+  if preset not in PRESETS:
+    raise ValueError(f"unknown config preset {preset!r}; presets: {PRESETS}")
+  d = _base()
+  {"cpu-smoke": _cpu_smoke, "gpu": _gpu}[preset](d)
+  return cfglib.locked(d)
+
+
+def load(preset_or_path: str, overrides=None) -> cfglib.ConfigDict:
+  """A preset name or a saved config.json, with dotted overrides applied."""
+  if preset_or_path.endswith(".json"):
+    from second_grasp_jax import io
+    base = cfglib.from_dict(io.read_json(preset_or_path))
+  else:
+    base = default_config(preset_or_path)
+  cfg = cfglib.apply_overrides(base, overrides)
+  validate(cfg)
+  return cfg
+
+
+def validate(cfg: cfglib.ConfigDict) -> None:
+  """Checks the PPO batch arithmetic Brax asserts on, with readable errors.
+
+  Raises:
+    ValueError: naming the offending keys.
+  """
+  p = cfg.ppo
+  for key in ("num_envs", "batch_size", "num_minibatches", "unroll_length",
+              "episode_length", "num_timesteps"):
+    if int(p[key]) <= 0:
+      raise ValueError(f"ppo.{key} must be positive, got {p[key]}")
+  if (p.batch_size * p.num_minibatches) % p.num_envs:
+    raise ValueError(
+        f"ppo.batch_size * ppo.num_minibatches ({p.batch_size} * "
+        f"{p.num_minibatches}) must be a multiple of ppo.num_envs ({p.num_envs})")
+  if cfg.train.num_checkpoints < 1:
+    raise ValueError("train.num_checkpoints must be >= 1")
+  if cfg.network.activation not in ("swish", "elu", "relu", "tanh"):
+    raise ValueError(f"network.activation {cfg.network.activation!r} unknown")
+  if cfg.eval.success_steps < 1:
+    raise ValueError("eval.success_steps must be >= 1")

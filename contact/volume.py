@@ -38,9 +38,8 @@ class Volume(NamedTuple):
 
 def _occupancy(mesh, points: np.ndarray) -> np.ndarray:
   """Inside test for (P, 3) points, robust to meshes made of several closed bodies."""
-  bodies = [mesh]
-  if not mesh.is_watertight:
-    bodies = [b for b in mesh.split(only_watertight=False)]
+  # Ray parity is wrong where closed bodies overlap, so test each body alone.
+  bodies = mesh.split(only_watertight=False) if mesh.body_count > 1 else [mesh]
   inside = np.zeros(len(points), bool)
   for body in bodies:
     if len(body.faces) < 4:

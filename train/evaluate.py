@@ -1,0 +1,287 @@
+"""`make eval`: deterministic rollouts of an exported policy, metrics, report.
+
+Rollouts run jitted and vmapped (`max_envs` episodes per batch) with the
+exported policy (train/policy.py, no training code). Per split and seed, every
+episode records per step the object-to-goal distance and the SAD, and at the end
+the joint configuration, the object/intent row and (when the env reports it)
+whether the hand touched the requested part. `metrics.summarize` turns these
+into GSR (20-step rule and latched), mSAD, ISR and SD with 95 % intervals, per
+split, per category and per intent; `eval.json` + `eval.md` are written, and a
+few rollout videos.
+
+What the env must expose (looked up in `state.metrics`, then `state.info`; the
+names are `eval.*_key`-free constants below):
+  goal_dist ()  object-to-goal distance (m)
+  sad ()        fingertip-contact distance to the intended region (m)
+  joint_pos (J,)  the hand's joint configuration
+  object_index (), intent_index ()  the episode's row (optional)
+  touched_intended_part ()  bool (optional; else SAD < isr_threshold)
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+from typing import Any, Callable, Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from second_grasp_jax import io
+from second_grasp_jax.progress import progress, warn
+from second_grasp_jax.train import metrics as metrics_lib
+
+STEP_KEYS = ("goal_dist", "sad")
+FINAL_KEYS = ("joint_pos", "touched_intended_part")
+START_KEYS = ("object_index", "intent_index")
+
+
+def _lookup(state, name: str):
+  if name in state.metrics:
+    return state.metrics[name]
+  if name in state.info:
+    return state.info[name]
+  return None
+
+
+def make_rollout(env, policy_fn: Callable[[Any], jax.Array], episode_length: int):
+  """A jitted `rollout(rngs (B, 2)) -> dict` of per-episode arrays.
+
+  Returns arrays: `goal_dist (B, T)`, `sad (B, T)`, `alive (B, T)` (True while
+  the episode had not ended before that step), `joint_pos (B, J)` at the end,
+  `object_index (B,)`, `intent_index (B,)`, optional `touched_intended_part (B, T)`.
+  A key the env lacks is left out.
+  """
+  reset = jax.vmap(env.reset)
+  step = jax.vmap(env.step)
+
+  def run(rngs):
+    state = reset(rngs)
+    start = {k: _lookup(state, k) for k in START_KEYS}
+
+    def body(carry, _):
+      state, alive = carry
+      action = policy_fn(state.obs)
+      nstate = step(state, action)
+      rec = {k: _lookup(nstate, k) for k in STEP_KEYS + ("touched_intended_part",)}
+      rec = {k: v for k, v in rec.items() if v is not None}
+      rec["alive"] = alive
+      alive = alive & ~(nstate.done > 0.5)
+      # Freeze the final joints at the last live step.
+      return (nstate, alive), (rec, _lookup(nstate, "joint_pos"))
+
+    alive0 = jnp.ones(rngs.shape[0], bool)
+    (_, _), (recs, joints) = jax.lax.scan(body, (state, alive0), None,
+                                          length=episode_length)
+    out = {k: jnp.swapaxes(v, 0, 1) for k, v in recs.items()}
+    if joints is not None:
+      out["joint_pos_traj"] = jnp.swapaxes(joints, 0, 1)
+    out.update({k: v for k, v in start.items() if v is not None})
+    return out
+
+  return jax.jit(run)
+
+
+def episode_records(raw: Mapping[str, np.ndarray], cfg) -> dict[str, np.ndarray]:
+  """Per-step rollout arrays -> per-episode records (success, SAD, joints)."""
+  alive = np.asarray(raw["alive"], bool)
+  e = alive.shape[0]
+  if "goal_dist" not in raw:
+    raise ValueError("env exposes no 'goal_dist' in metrics/info: cannot score GSR")
+  goal = np.asarray(raw["goal_dist"])
+  rec = {
+      "success": metrics_lib.hold_success(goal, alive, cfg.eval.success_radius,
+                                          cfg.eval.success_steps),
+      "success_latched": metrics_lib.latched_success(goal, alive,
+                                                     cfg.eval.success_radius),
+      "sad": (metrics_lib.last_alive(raw["sad"], alive) if "sad" in raw
+              else np.full(e, np.nan)),
+      "joints": (metrics_lib.last_alive(raw["joint_pos_traj"], alive)
+                 if "joint_pos_traj" in raw else np.zeros((e, 0))),
+      "object_index": np.asarray(raw.get("object_index", np.full(e, -1))).astype(int),
+      "intent_index": np.asarray(raw.get("intent_index", np.zeros(e))).astype(int),
+  }
+  if "touched_intended_part" in raw:
+    rec["touched"] = metrics_lib.last_alive(raw["touched_intended_part"], alive) > 0.5
+  else:
+    rec["touched"] = np.isfinite(rec["sad"]) & (rec["sad"] < cfg.eval.isr_threshold)
+  return rec
+
+
+def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+  return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def evaluate_split(env, policy_fn, cfg, num_episodes: int, split: str
+                   ) -> dict[str, np.ndarray]:
+  """Runs `num_episodes` per seed on one env; returns the pooled records."""
+  rollout = make_rollout(env, policy_fn, cfg.ppo.episode_length)
+  batch = min(int(cfg.eval.max_envs), num_episodes)
+  parts = []
+  n_batches = math.ceil(num_episodes / batch)
+  jobs = [(s, b) for s in cfg.eval.seeds for b in range(n_batches)]
+  for seed, b in progress(jobs, desc=f"eval {split}", unit="batch"):
+    key = jax.random.fold_in(jax.random.PRNGKey(int(seed)), b)
+    raw = jax.device_get(rollout(jax.random.split(key, batch)))
+    rec = episode_records(raw, cfg)
+    take = min(batch, num_episodes - b * batch)
+    rec = {k: v[:take] for k, v in rec.items()}
+    rec["seed"] = np.full(take, int(seed))
+    parts.append(rec)
+  return _concat(parts)
+
+
+def summarize_records(rec: Mapping[str, np.ndarray], cfg) -> dict[str, Any]:
+  return metrics_lib.summarize(
+      rec["success"], rec["success_latched"], rec["sad"], rec["joints"],
+      isr_threshold=cfg.eval.isr_threshold, confidence=cfg.eval.confidence,
+      bootstrap_samples=cfg.eval.bootstrap_samples, seed_index=rec["seed"])
+
+
+def breakdown(rec: Mapping[str, np.ndarray], cfg,
+              categories: Mapping[int, str] | None,
+              intents: Mapping[tuple[int, int], str] | None) -> dict[str, Any]:
+  """Per-category metrics, and per-intent 'touched the requested part' rates."""
+  out: dict[str, Any] = {"per_category": {}, "intents": {}}
+  obj = rec["object_index"]
+  cat = np.array([(categories or {}).get(int(i), "unknown") for i in obj])
+  for c in sorted(set(cat.tolist())):
+    m = cat == c
+    out["per_category"][c] = summarize_records({k: v[m] for k, v in rec.items()}, cfg)
+  # Intent-conditioned: objects with several intents, each evaluated on its own.
+  for o in sorted(set(obj.tolist())):
+    mo = obj == o
+    its = sorted(set(rec["intent_index"][mo].tolist()))
+    if len(its) < 2:
+      continue
+    for it in its:
+      m = mo & (rec["intent_index"] == it)
+      name = (intents or {}).get((o, it), f"intent{it}")
+      touched = rec["touched"][m]
+      k, n = int(touched.sum()), int(m.sum())
+      out["intents"][f"{o}:{name}"] = {
+          "object_index": o, "intent_index": it, "part": name, "episodes": n,
+          "touched_requested_part": {"value": k / n if n else math.nan,
+                                     "ci": list(metrics_lib.wilson_interval(
+                                         k, n, cfg.eval.confidence))},
+          "gsr": float(rec["success"][m].mean()) if n else math.nan,
+      }
+  return out
+
+
+def _fmt_rate(m: Mapping[str, Any]) -> str:
+  v, (lo, hi) = m["value"], m["ci"]
+  if v is None or (isinstance(v, float) and math.isnan(v)):
+    return "n/a"
+  return f"{100 * v:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def _fmt_mean(m: Mapping[str, Any], digits: int = 2) -> str:
+  v, (lo, hi) = m["value"], m["ci"]
+  if v is None or (isinstance(v, float) and math.isnan(v)):
+    return "n/a"
+  if isinstance(lo, float) and math.isnan(lo):
+    return f"{v:.{digits}f}"
+  return f"{v:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def markdown_table(report: Mapping[str, Any]) -> str:
+  """The eval.md text: one row per split, then per-category and intent rows."""
+  head = ("| split | episodes | GSR % (20-step) | GSR % (latched) | mSAD cm | ISR % "
+          "| SD |\n|---|---|---|---|---|---|---|\n")
+
+  def row(name, s):
+    return (f"| {name} | {s['episodes']} | {_fmt_rate(s['gsr'])} | "
+            f"{_fmt_rate(s['gsr_latched'])} | {_fmt_mean(s['msad_cm'])} | "
+            f"{_fmt_rate(s['isr'])} | {_fmt_mean(s['sd'])} |\n")
+
+  lines = ["# Evaluation\n\n",
+           f"Policy: `{report.get('policy_dir', '')}`; {report.get('note', '')}\n\n",
+           "95 % intervals: Wilson (rates), t (mSAD), bootstrap (SD), over "
+           "episodes pooled across seeds. GSR (20-step) is the paper's rule "
+           "(5 cm of the goal for 20 consecutive steps); latched is UniDexGrasp's "
+           "code rule.\n\n", head]
+  for split, s in report["splits"].items():
+    lines.append(row(split, s["overall"]))
+  for split, s in report["splits"].items():
+    if s["per_category"]:
+      lines += [f"\n## {split}: per category\n\n", head.replace("split", "category")]
+      for c, cs in s["per_category"].items():
+        lines.append(row(c, cs))
+    if s["intents"]:
+      lines += [f"\n## {split}: intent-conditioned (objects with several intents)\n\n",
+                "| object:intent | episodes | touched requested part % | GSR |\n"
+                "|---|---|---|---|\n"]
+      for name, it in s["intents"].items():
+        lines.append(f"| {name} | {it['episodes']} | "
+                     f"{_fmt_rate(it['touched_requested_part'])} | "
+                     f"{100 * it['gsr']:.1f} |\n")
+  return "".join(lines)
+
+
+def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
+             out_dir: io.PathLike, *,
+             num_episodes: Callable[[Any], int] | int | None = None,
+             categories: Mapping[int, str] | None = None,
+             intents: Mapping[tuple[int, int], str] | None = None,
+             splits: tuple[str, ...] | None = None,
+             render_fn: Callable[..., Any] | None = None) -> dict[str, Any]:
+  """Evaluates the exported policy in `policy_dir` on every split.
+
+  Args:
+    policy_dir: an exported policy folder (train/export.py).
+    make_env: split name -> unwrapped env whose resets draw that split's
+      (object, intent) rows; a split it cannot build (no objects) raises
+      ValueError and is skipped with a warning.
+    cfg: the full config (eval and ppo.episode_length are read).
+    out_dir: receives eval.json, eval.md, videos/.
+    num_episodes: episodes per seed, or a function of the env (default:
+      `eval.episodes_per_object` x the env's `num_rows`/`num_objects`).
+    categories: object index -> category, for the per-category breakdown.
+    intents: (object index, intent index) -> part name.
+    splits: defaults to `eval.splits`.
+    render_fn: optional `(env, policy_fn, path, cfg) -> path` writing a video.
+
+  Returns:
+    The report written to eval.json.
+  """
+  from second_grasp_jax.train import policy as policy_lib
+  out_dir = pathlib.Path(out_dir)
+  policy = policy_lib.load_policy(policy_dir)
+  policy_fn = policy.__call__
+  report: dict[str, Any] = {"policy_dir": str(policy_dir), "splits": {},
+                            "skipped": [], "config": cfg.eval.to_dict(),
+                            "episode_length": cfg.ppo.episode_length,
+                            "device": str(jax.devices()[0].device_kind),
+                            "note": f"episode length {cfg.ppo.episode_length}, "
+                                    f"seeds {list(cfg.eval.seeds)}"}
+  videos_left = int(cfg.eval.num_videos)
+  for split in splits or tuple(cfg.eval.splits):
+    try:
+      env = make_env(split)
+    except ValueError as e:
+      warn(f"eval: split {split!r} skipped: {e}")
+      report["skipped"].append({"split": split, "reason": str(e)})
+      continue
+    if callable(num_episodes):
+      n = int(num_episodes(env))
+    elif num_episodes:
+      n = int(num_episodes)
+    else:
+      rows = getattr(env, "num_rows", None) or getattr(env, "num_objects", None) or 8
+      n = int(cfg.eval.episodes_per_object) * int(rows)
+    rec = evaluate_split(env, policy_fn, cfg, n, split)
+    report["splits"][split] = {"overall": summarize_records(rec, cfg),
+                               **breakdown(rec, cfg, categories, intents)}
+    io.write_npz(out_dir / f"episodes_{split}.npz", **rec)
+    if render_fn is not None and videos_left > 0:
+      try:
+        path = render_fn(env, policy_fn, out_dir / "videos" / f"{split}_0", cfg)
+        report.setdefault("videos", []).append(str(path))
+        videos_left -= 1
+      except Exception as e:  # a missing GL backend must not lose the metrics
+        warn(f"eval: video for {split!r} failed: {e}")
+  io.write_json(out_dir / "eval.json", report)
+  io.write_text(out_dir / "eval.md", markdown_table(report))
+  return report

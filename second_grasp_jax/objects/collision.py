@@ -1,0 +1,230 @@
+"""Collision geometry for MJX: convex pieces, their oriented-box proxies, mass.
+
+MJX cannot give each parallel world its own mesh, so the environments collide
+with primitive proxies: each convex piece of the object (CoACD decomposition, or
+the convex hull of each labelled part as a cheap fallback) is reduced to at most
+`max_piece_verts` vertices and boxed by its minimum-volume oriented box.
+Mass, centre of mass and inertia come from the watertight mesh and a density.
+
+`collision.npz` (P = config `max_pieces`, V = `max_piece_verts`, padded):
+  piece_verts (P, V, 3) float32, piece_nverts (P,) int32 (0 = padding),
+  box_center (P, 3), box_quat (P, 4) (w, x, y, z), box_half (P, 3),
+  mass (), com (3,), inertia (3, 3) about the COM, density ().
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import pathlib
+
+import numpy as np
+import trimesh
+from scipy.spatial import ConvexHull, QhullError
+
+from second_grasp_jax.config import ConfigDict
+from second_grasp_jax.progress import warn
+
+COLLISION_KEYS = ("piece_verts", "piece_nverts", "box_center", "box_quat", "box_half",
+                  "mass", "com", "inertia", "density")
+
+
+def hull_vertices(points: np.ndarray) -> np.ndarray:
+  """Vertices `(H, 3)` of the convex hull of `(N, 3)` points (the points if flat)."""
+  points = np.asarray(points, np.float64)
+  try:
+    return points[np.sort(ConvexHull(points).vertices)]
+  except (QhullError, ValueError):  # flat or too few points: keep them all
+    return np.unique(points, axis=0)
+
+
+def cap_vertices(points: np.ndarray, max_verts: int) -> np.ndarray:
+  """Reduces a convex piece to at most `max_verts` hull vertices.
+
+  Farthest-point sampling over the hull vertices (starting from the point
+  farthest from the centroid) keeps the piece's extremes; the hull of the kept
+  points lies inside the original, so the piece can only shrink, never grow.
+
+  Args:
+    points: `(N, 3)` points of one convex piece.
+    max_verts: the cap (MJX: <= 64 is comfortable per convex mesh).
+
+  Returns:
+    `(H, 3)` float64 hull vertices, H <= max_verts.
+  """
+  verts = hull_vertices(points)
+  if len(verts) <= max_verts:
+    return verts
+  centroid = verts.mean(axis=0)
+  chosen = [int(np.argmax(np.linalg.norm(verts - centroid, axis=1)))]
+  dist = np.linalg.norm(verts - verts[chosen[0]], axis=1)
+  for _ in range(max_verts - 1):
+    nxt = int(np.argmax(dist))
+    chosen.append(nxt)
+    dist = np.minimum(dist, np.linalg.norm(verts - verts[nxt], axis=1))
+  return hull_vertices(verts[np.sort(chosen)])
+
+
+def matrix_to_quat(rot: np.ndarray) -> np.ndarray:
+  """(w, x, y, z) unit quaternion of a `(3, 3)` rotation matrix, with w >= 0."""
+  m = np.asarray(rot, np.float64)
+  w = np.sqrt(max(0.0, 1 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+  x = np.sqrt(max(0.0, 1 + m[0, 0] - m[1, 1] - m[2, 2])) / 2
+  y = np.sqrt(max(0.0, 1 - m[0, 0] + m[1, 1] - m[2, 2])) / 2
+  z = np.sqrt(max(0.0, 1 - m[0, 0] - m[1, 1] + m[2, 2])) / 2
+  x = np.copysign(x, m[2, 1] - m[1, 2])
+  y = np.copysign(y, m[0, 2] - m[2, 0])
+  z = np.copysign(z, m[1, 0] - m[0, 1])
+  q = np.array([w, x, y, z])
+  q /= np.linalg.norm(q)
+  return q if q[0] >= 0 else -q
+
+
+def oriented_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+  """Minimum-volume oriented box of `(N, 3)` points.
+
+  Returns:
+    center `(3,)`, quat `(4,)` (w, x, y, z; box frame -> object frame),
+    half extents `(3,)`.
+  """
+  points = np.asarray(points, np.float64)
+  try:
+    to_origin, extents = trimesh.bounds.oriented_bounds(points)
+    box_to_obj = np.linalg.inv(to_origin)
+  except Exception:  # degenerate (flat) piece: axis-aligned box
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return (lo + hi) / 2, np.array([1.0, 0, 0, 0]), (hi - lo) / 2
+  rot = box_to_obj[:3, :3]
+  if np.linalg.det(rot) < 0:  # keep a proper rotation: flip one box axis
+    rot = rot * np.array([1.0, 1.0, -1.0])
+  return box_to_obj[:3, 3].copy(), matrix_to_quat(rot), np.asarray(extents) / 2
+
+
+def mass_properties(mesh: trimesh.Trimesh, density: float, min_mass: float,
+                    max_mass: float) -> dict[str, np.ndarray]:
+  """Mass, COM `(3,)` and inertia `(3, 3)` about the COM of a solid of `density`.
+
+  An open mesh uses its convex hull's volume (with a warning upstream). A mass
+  outside [min_mass, max_mass] is clamped by changing the density, so the
+  inertia stays consistent with the mass.
+  """
+  solid = mesh if mesh.is_watertight and mesh.volume > 0 else mesh.convex_hull
+  volume = float(solid.volume)
+  if not np.isfinite(volume) or volume <= 0:
+    raise ValueError(f"mesh has no volume ({volume})")
+  mass = float(np.clip(density * volume, min_mass, max_mass))
+  eff_density = mass / volume
+  # trimesh's moment_inertia is about the centre of mass, for density 1.
+  inertia = np.asarray(solid.moment_inertia, np.float64) * eff_density
+  return dict(mass=np.float32(mass), com=np.asarray(solid.center_mass, np.float32),
+              inertia=inertia.astype(np.float32), density=np.float32(eff_density))
+
+
+def _coacd_pieces(mesh: trimesh.Trimesh, cfg: ConfigDict) -> list[np.ndarray]:
+  import coacd  # heavy native module: imported only when used
+  coacd.set_log_level("error")
+  parts = coacd.run_coacd(
+      coacd.Mesh(np.asarray(mesh.vertices, np.float64), np.asarray(mesh.faces, np.int32)),
+      threshold=cfg.threshold, max_convex_hull=cfg.max_pieces,
+      preprocess_mode=cfg.preprocess_mode, preprocess_resolution=cfg.preprocess_resolution,
+      resolution=cfg.resolution, mcts_nodes=cfg.mcts_nodes,
+      mcts_iterations=cfg.mcts_iterations, mcts_max_depth=cfg.mcts_max_depth,
+      max_ch_vertex=cfg.max_piece_verts, seed=cfg.seed)
+  return [np.asarray(v, np.float64) for v, _ in parts]
+
+
+def _part_pieces(mesh: trimesh.Trimesh, face_part: np.ndarray | None) -> list[np.ndarray]:
+  if face_part is None or np.all(face_part < 0):
+    return [np.asarray(mesh.vertices)]
+  return [np.asarray(mesh.vertices[np.unique(mesh.faces[face_part == p])])
+          for p in np.unique(face_part[face_part >= 0])]
+
+
+def _cache_key(mesh: trimesh.Trimesh, cfg: ConfigDict) -> str:
+  h = hashlib.sha256()
+  h.update(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
+  h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
+  h.update(json.dumps(cfg.to_dict(), sort_keys=True).encode())
+  return h.hexdigest()[:32]
+
+
+def convex_pieces(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: ConfigDict,
+                  cache_dir: pathlib.Path | None = None, name: str = "mesh"
+                  ) -> tuple[list[np.ndarray], str]:
+  """Convex pieces of `mesh` (each a `(Vi, 3)` point set) and the method used.
+
+  cfg.method: "coacd" (falls back to "parts" when CoACD fails), "parts" (hull of
+  each labelled part; the whole mesh for unlabelled meshes) or "hull" (one piece).
+  CoACD results are cached under `cache_dir` by a hash of the mesh and config.
+  """
+  method = cfg.method
+  if method not in ("coacd", "parts", "hull"):
+    raise ValueError(f"collision.method must be coacd, parts or hull, got {method!r}")
+  if method == "hull":
+    return [np.asarray(mesh.vertices)], "hull"
+  if method == "parts":
+    return _part_pieces(mesh, face_part), "parts"
+  cache = None
+  if cache_dir is not None:
+    cache = pathlib.Path(cache_dir) / f"{_cache_key(mesh, cfg)}.npz"
+    if cache.exists():
+      with np.load(cache) as z:
+        return np.split(z["points"], np.cumsum(z["counts"])[:-1]), "coacd"
+  try:
+    pieces = _coacd_pieces(mesh, cfg)
+    if not pieces:
+      raise RuntimeError("CoACD returned no pieces")
+  except Exception as e:  # CoACD is native code: anything can go wrong
+    warn(f"{name}: CoACD failed ({e}); using the convex hull of each part instead")
+    return _part_pieces(mesh, face_part), "parts"
+  if cache is not None:
+    from second_grasp_jax.io import write_npz
+    write_npz(cache, points=np.concatenate(pieces),
+              counts=np.array([len(p) for p in pieces], np.int64))
+  return pieces, "coacd"
+
+
+def _merge_extra(pieces: list[np.ndarray], max_pieces: int) -> list[np.ndarray]:
+  """Merges the smallest pieces into one hull until at most `max_pieces` remain."""
+  if len(pieces) <= max_pieces:
+    return pieces
+  sizes = [np.prod(np.ptp(p, axis=0) + 1e-9) for p in pieces]
+  order = np.argsort(sizes)[::-1]
+  keep = [pieces[i] for i in order[:max_pieces - 1]]
+  rest = np.concatenate([pieces[i] for i in order[max_pieces - 1:]])
+  return keep + [rest]
+
+
+def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: ConfigDict,
+                    mass_cfg: ConfigDict, cache_dir: pathlib.Path | None = None,
+                    name: str = "mesh") -> tuple[dict[str, np.ndarray], str]:
+  """All `collision.npz` arrays for one object (see the module docstring).
+
+  Args:
+    mesh: the watertight object mesh (object frame, metres).
+    face_part: `(F,)` part labels or None.
+    cfg: the `collision` config section. mass_cfg: the `mass` section.
+    cache_dir: where CoACD results are cached (None: no cache).
+    name: the object's name for warnings.
+
+  Returns:
+    (arrays, method): the arrays and the decomposition method that was used.
+  """
+  pieces, method = convex_pieces(mesh, face_part, cfg, cache_dir, name)
+  pieces = _merge_extra(pieces, cfg.max_pieces)
+  p_max, v_max = cfg.max_pieces, cfg.max_piece_verts
+  piece_verts = np.zeros((p_max, v_max, 3), np.float32)
+  piece_nverts = np.zeros((p_max,), np.int32)
+  box_center = np.zeros((p_max, 3), np.float32)
+  box_quat = np.tile(np.array([1, 0, 0, 0], np.float32), (p_max, 1))
+  box_half = np.zeros((p_max, 3), np.float32)
+  for i, pts in enumerate(pieces):
+    verts = cap_vertices(pts, v_max)
+    piece_verts[i, :len(verts)] = verts
+    piece_nverts[i] = len(verts)
+    c, q, h = oriented_box(verts)
+    box_center[i], box_quat[i], box_half[i] = c, q, h
+  arrays = dict(piece_verts=piece_verts, piece_nverts=piece_nverts, box_center=box_center,
+                box_quat=box_quat, box_half=box_half)
+  arrays.update(mass_properties(mesh, mass_cfg.density, mass_cfg.min_mass, mass_cfg.max_mass))
+  return arrays, method

@@ -1,0 +1,157 @@
+"""Contact-map quality against the ground-truth parts of procedural objects.
+
+Each row of `contact_maps.npz` (one intent of one object) is matched to one
+ground-truth part: by name when the intent's part name equals one of the object's
+`part_names` (after lower-casing and stripping), else to the part that holds the
+most raw contact points (largest overlap); `match` records which rule was used
+(`"name"`, `"overlap"` or `"none"` when no raw point has a labelled face).
+
+Per row and per stage (`raw` = every lifted proposal point `valid_raw`,
+`semantic` = `valid_semantic`, `sgcr` = `valid`), over the same lifted points:
+- precision: the share of the stage's points whose source face (`face`) belongs
+  to the matched part (`face_part[face] == part`);
+- IoU with the part's surface, on a dense area-uniform surface sampling of the
+  mesh (`iou_samples` points): a sample is predicted when a stage point lies
+  within `radius` of it, ground truth when its face belongs to the part;
+  IoU = |pred & gt| / |pred | gt| (so it is area-weighted). Only the four side
+  views see the object, so unseen surface caps the IoU alike for every stage;
+- components: connected components of the stage's points under a radius graph
+  (points closer than `radius` are linked).
+`radius = radius_factor * sqrt(mesh.area / num_points)`, i.e. a few typical point
+spacings.
+"""
+
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from second_grasp_jax import config as config_lib
+
+STAGES = {"raw": "valid_raw", "semantic": "valid_semantic", "sgcr": "valid"}
+
+
+def default_config() -> config_lib.ConfigDict:
+  return config_lib.locked({
+      "iou_samples": 20000,
+      "radius_factor": 2.0,
+      "seed": 0,
+  })
+
+
+def match_part(intent_part: str, part_names, raw_faces: np.ndarray,
+               face_part: np.ndarray) -> tuple[int, str]:
+  """The ground-truth part of an intent: (part index or -1, "name"|"overlap"|"none")."""
+  names = [str(p).strip().lower() for p in part_names]
+  wanted = str(intent_part).strip().lower()
+  if wanted in names:
+    return names.index(wanted), "name"
+  labels = face_part[raw_faces[raw_faces >= 0]]
+  labels = labels[labels >= 0]
+  if labels.size == 0:
+    return -1, "none"
+  return int(np.bincount(labels).argmax()), "overlap"
+
+
+def count_components(points: np.ndarray, radius: float) -> int:
+  """Connected components of a radius graph over points (P, 3); 0 for no point."""
+  from scipy.sparse import csgraph
+  from scipy.spatial import cKDTree
+  if len(points) == 0:
+    return 0
+  graph = cKDTree(points).sparse_distance_matrix(cKDTree(points), radius,
+                                                 output_type="coo_matrix")
+  n, _ = csgraph.connected_components(graph, directed=False)
+  return int(n)
+
+
+class SurfaceSampling:
+  """A dense area-uniform sampling of one mesh with its ground-truth labels."""
+
+  def __init__(self, mesh, face_part: np.ndarray, samples: int, seed: int):
+    from scipy.spatial import cKDTree
+    import trimesh
+    pts, faces = trimesh.sample.sample_surface(mesh, samples, seed=seed)
+    self.points = np.asarray(pts)
+    self.labels = np.asarray(face_part)[faces]
+    self.tree = cKDTree(self.points)
+
+  def iou(self, stage_points: np.ndarray, part: int, radius: float) -> float:
+    gt = self.labels == part
+    pred = np.zeros(len(self.points), bool)
+    if len(stage_points):
+      hits = self.tree.query_ball_point(stage_points, radius)
+      idx = np.unique(np.concatenate([np.asarray(h, int) for h in hits]))
+      pred[idx] = True
+    union = (pred | gt).sum()
+    return float((pred & gt).sum() / union) if union else 0.0
+
+
+def evaluate_row(row: dict, part: int, face_part: np.ndarray, sampling: SurfaceSampling,
+                 radius: float) -> dict:
+  """Per-stage precision / IoU / components of one row (arrays of one (object, intent))."""
+  out = {}
+  for stage, key in STAGES.items():
+    sel = np.asarray(row[key], bool)
+    pts = np.asarray(row["points"])[sel]
+    faces = np.asarray(row["face"])[sel]
+    on_part = (faces >= 0) & (face_part[np.maximum(faces, 0)] == part)
+    out[stage] = {
+        "points": int(sel.sum()),
+        "precision": float(on_part.mean()) if sel.any() else 0.0,
+        "iou": sampling.iou(pts, part, radius),
+        "components": count_components(pts, radius),
+    }
+  return out
+
+
+def evaluate(objects_dir, maps_dir, cfg: config_lib.ConfigDict | None = None) -> dict:
+  """Quality of every row of a contact-maps folder against ground truth.
+
+  Returns:
+    {"rows": [{object_id, part, gt_part, match, raw: {...}, semantic, sgcr}],
+     "summary": {stage: {precision, iou, components} means over matched rows},
+     "matched_rows", "rows_total", "match_rules": {"name": n, "overlap": n}}.
+  """
+  from second_grasp_jax import io
+  from second_grasp_jax import objects as objects_lib
+  from second_grasp_jax.contact import maps
+  cfg = cfg or default_config()
+  records = objects_lib.load_manifest(objects_dir).objects
+  data = maps.load_contact_maps(maps_dir)
+  manifest = io.read_json(pathlib.Path(maps_dir) / "manifest.json")
+  n_points = data["points"].shape[1]
+  rows_out, cache = [], {}
+  for m, meta in enumerate(manifest["rows"]):
+    record = records[int(data["object_index"][m])]
+    if record.id not in cache:
+      mesh = record.load_mesh()
+      face_part = np.asarray(record.face_part())
+      radius = cfg.radius_factor * float(np.sqrt(mesh.area / n_points))
+      cache = {record.id: (face_part, SurfaceSampling(mesh, face_part, cfg.iou_samples,
+                                                      cfg.seed), radius)}
+    face_part, sampling, radius = cache[record.id]
+    row = {k: data[k][m] for k in maps.ROW_KEYS}
+    raw_faces = row["face"][row["valid_raw"]]
+    part, rule = match_part(meta["part"], record.part_names, raw_faces, face_part)
+    entry = {"object_id": record.id, "part": meta["part"], "match": rule,
+             "gt_part": record.part_names[part] if part >= 0 else None}
+    if part >= 0:
+      entry.update(evaluate_row(row, part, face_part, sampling, radius))
+    rows_out.append(entry)
+  return {"rows": rows_out, **summarize(rows_out)}
+
+
+def summarize(rows: list[dict]) -> dict:
+  matched = [r for r in rows if r["match"] != "none"]
+  summary = {}
+  for stage in STAGES:
+    summary[stage] = {k: float(np.mean([r[stage][k] for r in matched])) if matched
+                      else float("nan") for k in ("precision", "iou", "components")}
+  rules = {}
+  for r in rows:
+    rules[r["match"]] = rules.get(r["match"], 0) + 1
+  return {"summary": summary, "matched_rows": len(matched), "rows_total": len(rows),
+          "match_rules": rules}
+

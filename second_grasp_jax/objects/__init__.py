@@ -10,7 +10,8 @@ See README.md in this folder for the files and array shapes.
 from second_grasp_jax.objects.categories import (CATEGORIES, PART_NAMES, SEEN_CATEGORIES,
                                                  UNSEEN_CATEGORIES)
 from second_grasp_jax.objects.dataset import (SPLITS, Manifest, ObjectRecord, default_config,
-                                              load_manifest, make_dataset)
+                                              import_meshes, load_manifest, make_dataset)
+from second_grasp_jax.objects.meshio import MeshError
 
 __all__ = ["CATEGORIES", "PART_NAMES", "SEEN_CATEGORIES", "UNSEEN_CATEGORIES", "SPLITS",
-           "Manifest", "ObjectRecord", "default_config", "load_manifest", "make_dataset"]
+           "Manifest", "ObjectRecord", "default_config", "import_meshes", "load_manifest", "make_dataset", "MeshError"]

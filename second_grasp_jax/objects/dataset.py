@@ -117,6 +117,7 @@ class ObjectRecord:
   n_faces: int
   n_vertices: int
   collision_method: str
+  watertight: bool = True
   seed: int | None = None
   params: dict[str, Any] = dataclasses.field(default_factory=dict)
   warnings: list[str] = dataclasses.field(default_factory=list)
@@ -221,7 +222,8 @@ def _write_object(out: pathlib.Path, object_id: str, mesh: trimesh.Trimesh,
               (("mesh", "mesh.ply"), ("face_part", "face_part.npy"),
                ("collision", "collision.npz"))},
       mass=round(float(arrays["mass"]), 6), n_faces=int(len(mesh.faces)),
-      n_vertices=int(len(mesh.vertices)), collision_method=method, root=out, **fields)
+      n_vertices=int(len(mesh.vertices)), collision_method=method,
+      watertight=bool(mesh.is_watertight), root=out, **fields)
   io.write_json(obj_dir / "record.json", rec.to_json())
   return rec
 
@@ -316,3 +318,77 @@ def make_dataset(out_dir: str | pathlib.Path, n_per_category: int, seed: int = 0
       seen_categories=[c for c in categories if c in cats.SEEN_CATEGORIES],
       unseen_categories=[c for c in categories if c in cats.UNSEEN_CATEGORIES],
       generator_version=GENERATOR_VERSION, config=cfg.to_dict())
+
+
+# ------------------------------------------------------------------------ import
+
+
+def _choose_scale(seed: int, object_id: str, scales: Sequence[float]) -> float:
+  rng = np.random.default_rng(np.random.SeedSequence([int(seed), *object_id.encode()]))
+  return float(scales[int(rng.integers(len(scales)))])
+
+
+def import_meshes(src_dir: str | pathlib.Path, out_dir: str | pathlib.Path,
+                  scale: float | None = None, seed: int = 0, split: str = "train",
+                  config_overrides=None) -> pathlib.Path:
+  """Imports a folder of user meshes (or a DexGraspNet tree) as a dataset.
+
+  Each mesh is repaired (see `meshio.repair_mesh`), centred on its bounding-box
+  centre and scaled so that config `imports.scale_extent` (default: half the
+  bounding-box diagonal) equals `scale`, or a seeded per-object choice from
+  `imports.scales` (the paper's {0.06, 0.08, 0.10, 0.12, 0.15} m). User meshes
+  have no part labels: face_part is -1 and part_names is []. A bad file is
+  skipped with a warning, listed at the end and under "skipped" in the manifest.
+
+  Args:
+    src_dir: the folder of meshes.
+    out_dir: the dataset directory.
+    scale: the target scale in metres, or None for the seeded choice.
+    seed: seeds the per-object scale choice.
+    split: the split recorded for every object.
+    config_overrides: dotted-key overrides of `default_config()`.
+
+  Returns:
+    The manifest path.
+
+  Raises:
+    ValueError: `src_dir` is not a folder, a bad split or scale.
+  """
+  from second_grasp_jax.objects import meshio
+  cfg = _cfg(config_overrides)
+  if split not in SPLITS:
+    raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+  if scale is not None and not (np.isfinite(scale) and scale > 0):
+    raise ValueError(f"scale must be a positive number of metres, got {scale}")
+  src, out = pathlib.Path(src_dir), pathlib.Path(out_dir)
+  sources = list(meshio.iter_sources(src))
+  out.mkdir(parents=True, exist_ok=True)
+  records, skipped = [], []
+  for object_id, path, category in progress(sources, desc="import", unit="mesh"):
+    rel = path.relative_to(src).as_posix()
+    try:
+      src_hash = io.file_sha256(path)
+      obj_scale = float(scale) if scale is not None else _choose_scale(
+          seed, object_id, cfg.imports.scales)
+      fingerprint = io.tree_fingerprint(GENERATOR_VERSION, src_hash, obj_scale, split,
+                                        cfg.imports.to_dict(), cfg.collision.to_dict(),
+                                        cfg.mass.to_dict())
+      rec = _existing_record(out / object_id, fingerprint)
+      if rec is None:
+        mesh, notes = meshio.load_user_mesh(path, cfg.imports, obj_scale)
+        for note in notes:
+          warn(f"{rel}: {note}")
+        rec = _write_object(
+            out, object_id, mesh, np.full(len(mesh.faces), -1, np.int32), cfg,
+            category=category, split=split, scale=obj_scale,
+            scale_extent=cfg.imports.scale_extent, part_names=[], source=rel,
+            params=dict(source_sha256=src_hash), warnings=notes, fingerprint=fingerprint)
+    except Exception as e:  # one bad file never kills the batch
+      reason = e.reason if isinstance(e, meshio.MeshError) else f"{type(e).__name__}: {e}"
+      warn(f"skipping {rel}: {reason}")
+      skipped.append(dict(source=rel, reason=reason))
+      continue
+    records.append(rec)
+  _report_skipped(skipped)
+  return _write_manifest(out, records, skipped, kind="import", seed=seed,
+                         scale=scale, config=cfg.to_dict())

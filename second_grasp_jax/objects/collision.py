@@ -66,16 +66,28 @@ def cap_vertices(points: np.ndarray, max_verts: int) -> np.ndarray:
 
 
 def matrix_to_quat(rot: np.ndarray) -> np.ndarray:
-  """(w, x, y, z) unit quaternion of a `(3, 3)` rotation matrix, with w >= 0."""
+  """(w, x, y, z) unit quaternion of a `(3, 3)` rotation matrix, with w >= 0.
+
+  Shepperd's method: divide by the largest of the four diagonal terms, so 180
+  degree rotations (w = 0) keep the right relative signs.
+  """
   m = np.asarray(rot, np.float64)
-  w = np.sqrt(max(0.0, 1 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
-  x = np.sqrt(max(0.0, 1 + m[0, 0] - m[1, 1] - m[2, 2])) / 2
-  y = np.sqrt(max(0.0, 1 - m[0, 0] + m[1, 1] - m[2, 2])) / 2
-  z = np.sqrt(max(0.0, 1 - m[0, 0] - m[1, 1] + m[2, 2])) / 2
-  x = np.copysign(x, m[2, 1] - m[1, 2])
-  y = np.copysign(y, m[0, 2] - m[2, 0])
-  z = np.copysign(z, m[1, 0] - m[0, 1])
-  q = np.array([w, x, y, z])
+  tr = np.trace(m)
+  diag = [tr, m[0, 0], m[1, 1], m[2, 2]]
+  k = int(np.argmax(diag))
+  if k == 0:
+    s = 2 * np.sqrt(1 + tr)
+    q = [s / 4, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+  elif k == 1:
+    s = 2 * np.sqrt(1 + m[0, 0] - m[1, 1] - m[2, 2])
+    q = [(m[2, 1] - m[1, 2]) / s, s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+  elif k == 2:
+    s = 2 * np.sqrt(1 - m[0, 0] + m[1, 1] - m[2, 2])
+    q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s]
+  else:
+    s = 2 * np.sqrt(1 - m[0, 0] - m[1, 1] + m[2, 2])
+    q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4]
+  q = np.asarray(q)
   q /= np.linalg.norm(q)
   return q if q[0] >= 0 else -q
 
@@ -114,8 +126,8 @@ def mass_properties(mesh: trimesh.Trimesh, density: float, min_mass: float,
     raise ValueError(f"mesh has no volume ({volume})")
   mass = float(np.clip(density * volume, min_mass, max_mass))
   eff_density = mass / volume
-  # trimesh's moment_inertia is about the centre of mass, for density 1.
-  inertia = np.asarray(solid.moment_inertia, np.float64) * eff_density
+  # trimesh's moment_inertia is about the centre of mass, for the mesh's density.
+  inertia = np.asarray(solid.moment_inertia, np.float64) / solid.density * eff_density
   return dict(mass=np.float32(mass), com=np.asarray(solid.center_mass, np.float32),
               inertia=inertia.astype(np.float32), density=np.float32(eff_density))
 

@@ -27,6 +27,7 @@ import dataclasses
 import functools
 import json
 import math
+import os
 import pathlib
 import time
 from typing import Any, Callable
@@ -228,6 +229,42 @@ def _truncate_jsonl(path: pathlib.Path, max_step: int) -> None:
   io.write_text(path, "".join(line + "\n" for line in keep))
 
 
+def resumable_checkpoint(ckpt_dir: pathlib.Path, fingerprint: str,
+                         steps_per_epoch: int):
+  """(meta, npz) of the newest checkpoint this run may resume, or None.
+
+  A checkpoint of another fingerprint (other config or data) or another epoch
+  size is never resumed: mixing two runs would silently corrupt both.
+  """
+  found = checkpoint.latest(ckpt_dir)
+  if found is None:
+    return None
+  meta, _ = found
+  if meta.get("fingerprint") != fingerprint:
+    warn(f"checkpoints in {ckpt_dir} belong to another config/data "
+         f"(fingerprint {meta.get('fingerprint')} != {fingerprint}); starting fresh")
+    return None
+  if meta.get("steps_per_epoch") != steps_per_epoch:
+    warn(f"checkpoints in {ckpt_dir} use {meta.get('steps_per_epoch')} steps per "
+         f"epoch, this config {steps_per_epoch}; starting fresh")
+    return None
+  return found
+
+
+def _set_aside(out_dir: pathlib.Path) -> None:
+  """Moves a previous run's checkpoints and logs to `<out>/previous/` (one kept)."""
+  import shutil
+  old = [out_dir / n for n in ("checkpoints", "metrics.jsonl", "tb")
+         if (out_dir / n).exists()]
+  if not old:
+    return
+  prev = out_dir / "previous"
+  shutil.rmtree(prev, ignore_errors=True)
+  prev.mkdir()
+  for p in old:
+    os.replace(p, prev / p.name)
+
+
 def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
           wrap_env_fn: Callable[..., Any] | None = None,
           resume: bool = True,
@@ -283,26 +320,15 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
   total = steps_per_epoch * n_epochs
 
   restored, offset, prior_time = None, 0, 0.0
-  found = checkpoint.latest(ckpt_dir) if resume else None
+  found = resumable_checkpoint(ckpt_dir, fingerprint, steps_per_epoch) if resume else None
   if found is not None:
     meta, npz = found
-    if meta.get("fingerprint") != fingerprint:
-      warn(f"checkpoints in {ckpt_dir} belong to another config/data "
-           f"(fingerprint {meta.get('fingerprint')} != {fingerprint}); starting fresh")
-    elif meta.get("steps_per_epoch") != steps_per_epoch:
-      warn(f"checkpoints in {ckpt_dir} use {meta.get('steps_per_epoch')} steps per "
-           f"epoch, this config {steps_per_epoch}; starting fresh")
-    else:
-      restored = checkpoint.load(npz, template)
-      offset, prior_time = int(meta["step"]), float(meta.get("time_s", 0.0))
-      print(f"resuming from {npz.name} (step {offset})", flush=True)
-  if restored is None:
-    for s in checkpoint.list_steps(ckpt_dir):  # stale: never mix two runs
-      for suffix in (".json", ".npz"):
-        (ckpt_dir / f"step_{s:012d}{suffix}").unlink(missing_ok=True)
-    (out_dir / "metrics.jsonl").unlink(missing_ok=True)
-  else:
+    restored = checkpoint.load(npz, template)
+    offset, prior_time = int(meta["step"]), float(meta.get("time_s", 0.0))
+    print(f"resuming from {npz.name} (step {offset})", flush=True)
     _truncate_jsonl(out_dir / "metrics.jsonl", offset)
+  else:
+    _set_aside(out_dir)
 
   epochs_done = offset // steps_per_epoch
   remaining = n_epochs - epochs_done

@@ -1,0 +1,116 @@
+"""Evaluation metrics against plain NumPy/Python references on synthetic episodes."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from second_grasp_jax.train import evaluate, metrics
+
+
+def _hold_reference(dist, alive, radius, k):
+  out = []
+  for d, a in zip(dist, alive):
+    best = run = 0
+    for x, live in zip(d, a):
+      run = run + 1 if (x < radius and live) else 0
+      best = max(best, run)
+    out.append(best >= k)
+  return np.array(out)
+
+
+@pytest.fixture(scope="module")
+def episodes():
+  rng = np.random.default_rng(0)
+  e, t = 60, 50
+  dist = rng.uniform(0.0, 0.12, (e, t))
+  # Some episodes hold near the goal for a long stretch, some only flicker.
+  for i in range(0, e, 3):
+    s = rng.integers(0, 25)
+    dist[i, s:s + rng.integers(15, 25)] = 0.01
+  alive = np.ones((e, t), bool)
+  for i in range(0, e, 7):
+    alive[i, rng.integers(10, t):] = False
+  sad = rng.uniform(0.0, 0.08, e)
+  joints = rng.normal(size=(e, 5))
+  return dist, alive, sad, joints
+
+
+def test_hold_and_latched_rules_match_a_python_loop(episodes):
+  dist, alive, _, _ = episodes
+  got = metrics.hold_success(dist, alive, 0.05, 20)
+  np.testing.assert_array_equal(got, _hold_reference(dist, alive, 0.05, 20))
+  assert 0 < got.sum() < len(got)  # both outcomes occur
+  latched = metrics.latched_success(dist, alive, 0.05)
+  ref = np.array([any(x < 0.05 and a for x, a in zip(d, al))
+                  for d, al in zip(dist, alive)])
+  np.testing.assert_array_equal(latched, ref)
+  assert np.all(latched >= got) and latched.sum() > got.sum()
+
+
+def test_dead_steps_do_not_count():
+  dist = np.zeros((1, 30))
+  alive = np.zeros((1, 30), bool)
+  alive[0, :19] = True
+  assert not metrics.hold_success(dist, alive, 0.05, 20)[0]
+  alive[0, :20] = True
+  assert metrics.hold_success(dist, alive, 0.05, 20)[0]
+
+
+def test_summary_matches_numpy_references(episodes):
+  dist, alive, sad, joints = episodes
+  succ = _hold_reference(dist, alive, 0.05, 20)
+  latched = metrics.latched_success(dist, alive, 0.05)
+  seeds = np.arange(len(succ)) % 2
+  s = metrics.summarize(succ, latched, sad, joints, seed_index=seeds,
+                        bootstrap_samples=300)
+  assert s["gsr"]["value"] == pytest.approx(succ.mean())
+  assert s["gsr_latched"]["value"] == pytest.approx(latched.mean())
+  assert s["msad_cm"]["value"] == pytest.approx(100 * sad[succ].mean())
+  isr = np.mean([g and d < 0.04 for g, d in zip(succ, sad)])
+  assert s["isr"]["value"] == pytest.approx(isr)
+  q = joints[succ]
+  sd = np.mean([np.linalg.norm(a - b) for a, b in itertools.combinations(q, 2)])
+  assert s["sd"]["value"] == pytest.approx(sd, rel=1e-9)
+  lo, hi = s["sd"]["ci"]
+  assert lo < sd < hi
+  x = 100 * sad[succ]
+  ref_t = stats.t.interval(0.95, len(x) - 1, loc=x.mean(), scale=stats.sem(x))
+  np.testing.assert_allclose(s["msad_cm"]["ci"], ref_t, rtol=1e-9)
+  assert s["per_seed_gsr"] == pytest.approx([succ[seeds == 0].mean(),
+                                             succ[seeds == 1].mean()])
+
+
+def test_wilson_interval_known_values():
+  # Wilson score interval for 8/10 at 95 %: (0.4902, 0.9433) (textbook value).
+  lo, hi = metrics.wilson_interval(8, 10, 0.95)
+  assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
+  lo, hi = metrics.wilson_interval(0, 20)
+  assert lo == 0.0 and hi == pytest.approx(0.1611, abs=1e-4)
+  assert all(math.isnan(v) for v in metrics.wilson_interval(0, 0))
+
+
+def test_sd_and_msad_need_successes():
+  s = metrics.summarize(np.zeros(4, bool), np.zeros(4, bool), np.full(4, 0.01),
+                        np.ones((4, 3)))
+  assert math.isnan(s["sd"]["value"]) and math.isnan(s["msad_cm"]["value"])
+  assert s["isr"]["value"] == 0.0
+
+
+def test_episode_records_take_the_last_live_step():
+  class C:  # the config fields episode_records reads
+    class eval:
+      success_radius, success_steps, isr_threshold = 0.05, 2, 0.04
+  alive = np.array([[1, 1, 1, 0], [1, 1, 1, 1]], bool)
+  raw = {"alive": alive, "goal_dist": np.array([[0.1, 0.0, 0.0, 0.0],
+                                                [0.0, 0.1, 0.0, 0.1]]),
+         "sad": np.array([[9, 8, 0.03, 5], [1, 2, 3, 0.05]]),
+         "joint_pos_traj": np.arange(16.0).reshape(2, 4, 2)}
+  rec = evaluate.episode_records(raw, C)
+  np.testing.assert_array_equal(rec["success"], [True, False])
+  np.testing.assert_array_equal(rec["success_latched"], [True, True])
+  np.testing.assert_allclose(rec["sad"], [0.03, 0.05])
+  np.testing.assert_allclose(rec["joints"], [[4, 5], [14, 15]])
+  np.testing.assert_array_equal(rec["touched"], [True, False])

@@ -1,0 +1,136 @@
+"""PPO on the stand-in env: checkpoints, kill + resume, export + loader."""
+
+import os
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+sys.path.insert(0, os.path.dirname(__file__))
+from train_standin import StandInGraspEnv  # noqa: E402
+
+from second_grasp_jax.train import checkpoint, config, ppo  # noqa: E402
+from second_grasp_jax.train import policy as policy_lib  # noqa: E402
+
+OVERRIDES = ["ppo.num_timesteps=1536", "ppo.episode_length=16", "ppo.num_envs=8",
+             "ppo.batch_size=8", "ppo.num_minibatches=4", "ppo.unroll_length=8",
+             "train.num_checkpoints=3", "train.keep_checkpoints=2",
+             "network.policy_hidden_layer_sizes=(16, 16)",
+             "network.value_hidden_layer_sizes=(16,)"]
+
+
+class Killed(Exception):
+  """Stands for SIGKILL: raised right after the first checkpoint is on disk."""
+
+
+@pytest.fixture(scope="session")
+def killed_and_resumed(tmp_path_factory):
+  out = tmp_path_factory.mktemp("ppo_run")
+  cfg = config.load("cpu-smoke", OVERRIDES)
+  env = StandInGraspEnv()
+
+  def kill(step):
+    raise Killed(step)
+
+  with pytest.raises(Killed):
+    ppo.train(env, cfg, out, fingerprint="fp", on_checkpoint=kill)
+  meta, npz = checkpoint.latest(out / "checkpoints")
+  obs_shapes, act = ppo.observation_shapes(env)
+  saved = checkpoint.load(npz, ppo.param_template(cfg, obs_shapes, act))
+  after_kill = (meta, saved)
+  segment_starts = []
+  result = ppo.train(env, cfg, out, fingerprint="fp",
+                     policy_params_hook=lambda step, p: segment_starts.append((step, p)))
+  return cfg, env, out, after_kill, segment_starts, result
+
+
+def test_kill_leaves_a_whole_checkpoint(killed_and_resumed):
+  cfg, _, out, after_kill, _, _ = killed_and_resumed
+  meta, saved = after_kill
+  steps_per_epoch, _ = ppo.epoch_plan(cfg)
+  assert meta["step"] == steps_per_epoch > 0
+  assert meta["fingerprint"] == "fp" and meta["git_revision"]
+  assert meta["config"]["ppo"]["num_envs"] == 8
+  assert len(jax.tree_util.tree_leaves(saved)) > 4
+
+
+def test_resume_restores_saved_params_and_continues_the_step_count(killed_and_resumed):
+  cfg, env, out, after_kill, segment_starts, result = killed_and_resumed
+  meta, saved = after_kill
+  step0, params0 = segment_starts[0]
+  assert step0 == meta["step"]  # the resumed segment starts at the checkpoint
+  for a, b in zip(jax.tree_util.tree_leaves(saved), jax.tree_util.tree_leaves(params0)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  # The normaliser was restored too: it has counted the first segment's steps.
+  assert float(np.asarray(params0[0].count.lo)) > 0
+  steps_per_epoch, n = ppo.epoch_plan(cfg)
+  assert checkpoint.list_steps(out / "checkpoints") == [
+      (n - 1) * steps_per_epoch, n * steps_per_epoch]  # keep=2 pruned the oldest
+  assert result.num_steps == n * steps_per_epoch
+  steps = [int(line.split('"step": ')[1].split(",")[0])
+           for line in (out / "metrics.jsonl").read_text().splitlines()]
+  assert steps == sorted(steps) and steps[-1] == n * steps_per_epoch
+  assert (out / "curves.png").stat().st_size > 0
+  assert any((out / "tb").iterdir())
+
+
+def test_resume_of_a_finished_run_trains_nothing(killed_and_resumed):
+  cfg, env, out, _, _, result = killed_and_resumed
+  again = ppo.train(env, cfg, out, fingerprint="fp")
+  for a, b in zip(jax.tree_util.tree_leaves(result.params),
+                  jax.tree_util.tree_leaves(again.params)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_exported_policy_acts_like_the_training_policy(killed_and_resumed):
+  cfg, env, out, _, _, result = killed_and_resumed
+  loaded = policy_lib.load_policy(out / "policy")
+  assert "brax" not in policy_lib.__dict__  # the loader is training-free
+  states = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(3), 5))
+  brax_policy = result.make_policy(result.params, deterministic=True)
+  expected, _ = brax_policy(states.obs, jax.random.PRNGKey(0))
+  np.testing.assert_allclose(np.asarray(loaded(states.obs)), np.asarray(expected),
+                             rtol=1e-5, atol=1e-6)
+  assert loaded.meta["obs_key"] == "state"
+  assert loaded.meta["action_size"] == env.action_size
+  with pytest.raises(ValueError, match="privileged"):
+    loaded({"privileged": states.obs["state"]})
+
+
+def test_loader_runs_in_a_process_without_training_code(killed_and_resumed):
+  import subprocess
+  _, _, out, _, _, _ = killed_and_resumed
+  code = ("import sys, numpy as np; sys.modules['brax'] = None; "
+          "from second_grasp_jax.train import policy; "
+          f"p = policy.load_policy({str(out / 'policy')!r}); "
+          "print(p(np.zeros((2, p.meta['obs_size']), np.float32)).shape)")
+  res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env={**os.environ, "JAX_PLATFORMS": "cpu"}, timeout=120)
+  assert res.returncode == 0, res.stderr
+  assert "(2, 6)" in res.stdout
+
+
+def test_only_checkpoints_of_the_same_run_are_resumed(killed_and_resumed):
+  cfg, _, out, _, _, _ = killed_and_resumed
+  steps_per_epoch, _ = ppo.epoch_plan(cfg)
+  ckpts = out / "checkpoints"
+  assert ppo.resumable_checkpoint(ckpts, "fp", steps_per_epoch) is not None
+  assert ppo.resumable_checkpoint(ckpts, "other", steps_per_epoch) is None
+  assert ppo.resumable_checkpoint(ckpts, "fp", 2 * steps_per_epoch) is None
+
+
+def test_brax_kwargs_come_from_the_config_in_one_place():
+  cfg = config.load("gpu", ["ppo.num_envs=4096", "network.activation=elu"])
+  kw = ppo.brax_kwargs(cfg)
+  import inspect
+  from brax.training.agents.ppo import train as brax_train
+  accepted = set(inspect.signature(brax_train.train).parameters)
+  assert set(kw) <= accepted, set(kw) - accepted
+  assert kw["num_envs"] == 4096 and kw["normalize_observations"]
+  net = kw["network_factory"]
+  assert net.keywords["policy_obs_key"] == "state"
+  assert net.keywords["value_obs_key"] == "privileged_state"
+  steps, n = ppo.epoch_plan(cfg)
+  assert steps * n >= cfg.ppo.num_timesteps and n == cfg.train.num_checkpoints
+  assert steps % ppo.env_steps_per_training_step(cfg.ppo) == 0

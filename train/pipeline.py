@@ -1,0 +1,230 @@
+"""The whole pipeline: objects -> renders -> contact -> ik -> train -> eval.
+
+Each stage has a folder in the run directory (docs/architecture.md) and a
+fingerprint: a hash of its config section, its extra inputs (e.g. the files of
+an imported mesh folder) and the fingerprints of the stages before it. A stage
+whose folder holds `stamp.json` with the same fingerprint is skipped; otherwise
+it runs (each stage resumes its own partial work) and writes the stamp last.
+`until` stops after a stage. `reuse_from` lists other run directories whose
+stage folders are used as-is when their stamp matches (ablation variants share
+objects and renders with the main run this way).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import time
+from typing import Any, Callable, Mapping, Sequence
+
+from second_grasp_jax import config as cfglib
+from second_grasp_jax import io
+
+STAGES = ("objects", "render", "contact", "ik", "train", "eval")
+STAMP = "stamp.json"
+
+
+@dataclasses.dataclass
+class Context:
+  """What a stage function sees."""
+  cfg: cfglib.ConfigDict
+  run_dir: pathlib.Path
+  dirs: dict[str, pathlib.Path]  # stage -> its folder (possibly reused)
+  fingerprints: dict[str, str]
+  resume: bool = True
+
+
+StageFn = Callable[[Context], None]
+
+
+def stage_dir(run_dir: pathlib.Path, stage: str, cfg: cfglib.ConfigDict) -> pathlib.Path:
+  """The architecture's layout: renders/, contact/, ik/<hand>/, ..."""
+  rel = {"objects": "objects", "render": "renders", "contact": "contact",
+         "ik": f"ik/{cfg.hand}", "train": "train", "eval": "eval"}[stage]
+  return run_dir / rel
+
+
+def _dir_digest(path: str) -> list[list[str]]:
+  """(relative path, sha256) of every file of a user mesh folder."""
+  root = pathlib.Path(path)
+  if not root.is_dir():
+    raise ValueError(f"objects.import_dir {path!r} is not a folder")
+  return [[str(p.relative_to(root)), io.file_sha256(p)]
+          for p in sorted(root.rglob("*")) if p.is_file()]
+
+
+def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
+  """The config section (and extra inputs) a stage's fingerprint covers."""
+  if stage == "objects":
+    d = cfg.objects.to_dict()
+    if cfg.objects.import_dir:
+      d["import_files"] = _dir_digest(cfg.objects.import_dir)
+    return d
+  if stage == "render":
+    return cfg.render.to_dict()
+  if stage == "contact":
+    return cfg.contact.to_dict()
+  if stage == "ik":
+    return {"hand": cfg.hand, "ik": cfg.ik.to_dict()}
+  if stage == "train":
+    return {k: cfg[k].to_dict() for k in ("env", "ppo", "network")} | {
+        "seed": cfg.seed, "hand": cfg.hand,
+        "train": {k: v for k, v in cfg.train.to_dict().items()
+                  if k not in ("keep_checkpoints", "log_every_steps")}}
+  if stage == "eval":
+    return cfg.eval.to_dict() | {"episode_length": cfg.ppo.episode_length}
+  raise ValueError(f"unknown stage {stage!r}; stages: {STAGES}")
+
+
+def fingerprints(cfg: cfglib.ConfigDict) -> dict[str, str]:
+  """Chained fingerprints: each stage's covers everything upstream."""
+  out, prev = {}, ""
+  for stage in STAGES:
+    prev = io.tree_fingerprint(stage, stage_inputs(stage, cfg), prev)
+    out[stage] = prev
+  return out
+
+
+def read_stamp(folder: pathlib.Path) -> dict[str, Any] | None:
+  p = folder / STAMP
+  return io.read_json(p) if p.exists() else None
+
+
+def is_done(folder: pathlib.Path, fingerprint: str) -> bool:
+  stamp = read_stamp(folder)
+  return stamp is not None and stamp.get("fingerprint") == fingerprint
+
+
+def run(cfg: cfglib.ConfigDict, run_dir: io.PathLike, *,
+        until: str | None = None,
+        resume: bool = True,
+        stage_fns: Mapping[str, StageFn] | None = None,
+        reuse_from: Sequence[io.PathLike] = (),
+        log: Callable[[str], None] = print) -> dict[str, str]:
+  """Runs the stages in order, skipping those already done.
+
+  Args:
+    cfg: the full config (train/config.py).
+    run_dir: `runs/<config>`.
+    until: the last stage to run (inclusive); None: all.
+    resume: passed to stages (training resumes from its checkpoints).
+    stage_fns: stage -> function; defaults to the real stages (`STAGE_FNS`).
+    reuse_from: other run dirs whose matching stage folders are reused.
+    log: one line per stage.
+
+  Returns:
+    stage -> "cached" | "reused" | "ran", for the stages visited.
+
+  Raises:
+    ValueError: for an unknown `until`.
+  """
+  if until is not None and until not in STAGES:
+    raise ValueError(f"--until {until!r} is not a stage; stages: {STAGES}")
+  run_dir = pathlib.Path(run_dir)
+  run_dir.mkdir(parents=True, exist_ok=True)
+  fns = dict(STAGE_FNS)
+  fns.update(stage_fns or {})
+  fps = fingerprints(cfg)
+  dirs = {s: stage_dir(run_dir, s, cfg) for s in STAGES}
+  ctx = Context(cfg=cfg, run_dir=run_dir, dirs=dirs, fingerprints=fps,
+                resume=resume)
+  io.write_text(run_dir / "config.json", cfglib.to_json(cfg) + "\n")
+  status: dict[str, str] = {}
+  for stage in STAGES:
+    fp = fps[stage]
+    if is_done(dirs[stage], fp):
+      status[stage] = "cached"
+    else:
+      for other in reuse_from:
+        cand = stage_dir(pathlib.Path(other), stage, cfg)
+        if is_done(cand, fp):
+          dirs[stage] = cand
+          status[stage] = "reused"
+          break
+    if stage not in status:
+      t0 = time.time()
+      log(f"[{stage}] running (fingerprint {fp})")
+      fns[stage](ctx)
+      io.write_json(dirs[stage] / STAMP, {
+          "stage": stage, "fingerprint": fp, "inputs": stage_inputs(stage, cfg),
+          "seconds": round(time.time() - t0, 2), "finished": time.strftime(
+              "%Y-%m-%dT%H:%M:%SZ", time.gmtime())})
+      status[stage] = "ran"
+      log(f"[{stage}] done in {time.time() - t0:.1f} s -> {dirs[stage]}")
+    else:
+      log(f"[{stage}] {status[stage]}: {dirs[stage]}")
+    if stage == until:
+      break
+  return status
+
+
+# --------------------------------------------------------------------------
+# The real stages (imported lazily: each pulls in its own heavy dependencies).
+
+
+def _objects(ctx: Context) -> None:
+  from second_grasp_jax import objects
+  c = ctx.cfg.objects
+  out = ctx.dirs["objects"]
+  if c.import_dir:
+    objects.import_meshes(c.import_dir, out, scale=c.import_scale or None, seed=c.seed)
+  else:
+    objects.make_dataset(out, c.n_per_category, c.seed,
+                         categories=list(c.categories) or None)
+
+
+def _render(ctx: Context) -> None:
+  from second_grasp_jax.contact import render
+  cfg = cfglib.apply_overrides(render.default_config(), _flat(ctx.cfg.render))
+  render.render_dataset(ctx.dirs["objects"], ctx.dirs["render"], cfg)
+
+
+def _contact(ctx: Context) -> None:
+  from second_grasp_jax.contact import maps
+  cfg = cfglib.apply_overrides(maps.default_config(), _flat(ctx.cfg.contact))
+  maps.build_contact_maps(ctx.dirs["objects"], ctx.dirs["render"],
+                          ctx.dirs["contact"], cfg)
+
+
+def _ik(ctx: Context) -> None:
+  from second_grasp_jax.ik import pipeline as ik_pipeline
+  cfg = cfglib.apply_overrides(ik_pipeline.default_config(), _flat(ctx.cfg.ik))
+  ik_pipeline.run(ctx.dirs["objects"], ctx.dirs["contact"], ctx.dirs["ik"],
+                  cfg, hand=ctx.cfg.hand)
+
+
+def _train(ctx: Context) -> None:
+  from second_grasp_jax.train import envio, ppo
+  env = envio.make_env(ctx.cfg, ctx.dirs, "train")
+  ppo.train(env, ctx.cfg, ctx.dirs["train"], wrap_env_fn=envio.wrap_fn(),
+            resume=ctx.resume, fingerprint=ctx.fingerprints["train"],
+            obs_layout=envio.obs_layout(env))
+
+
+def _eval(ctx: Context) -> None:
+  from second_grasp_jax.train import envio, evaluate, video
+  names = envio.index_names(ctx.dirs)
+  evaluate.evaluate(ctx.dirs["train"] / "policy",
+                    lambda split: envio.make_env(ctx.cfg, ctx.dirs, split),
+                    ctx.cfg, ctx.dirs["eval"], categories=names["categories"],
+                    intents=names["intents"], render_fn=video.render_rollout)
+
+
+def _flat(section: cfglib.ConfigDict) -> dict[str, Any]:
+  """Nested ConfigDict -> {"a.b": value} overrides."""
+  out: dict[str, Any] = {}
+
+  def walk(prefix, node):
+    for k, v in node.items():
+      key = f"{prefix}{k}"
+      if isinstance(v, (dict, cfglib.ConfigDict)):
+        walk(key + ".", v)
+      else:
+        out[key] = v
+  walk("", section)
+  return out
+
+
+STAGE_FNS: dict[str, StageFn] = {"objects": _objects, "render": _render,
+                                 "contact": _contact, "ik": _ik,
+                                 "train": _train, "eval": _eval}

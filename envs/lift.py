@@ -1,0 +1,621 @@
+"""The tabletop lifting task with a different object in every world (MJX).
+
+`LiftEnv(config, bank)` follows MuJoCo Playground's contract: `reset(rng) ->
+State`, `step(state, action) -> State` on ONE world (vmap for a batch; the Brax
+wrappers in `envs.wrapper` do). Each world's object is a row of an `ObjectBank`
+(`state.info["object_id"]`), written into the MJX model inside `reset`/`step`,
+so under vmap every world simulates its own proxies, mass and inertia.
+
+Action a in [-1, 1]^(6 + d_theta) = (dw, dphi, dtheta): increments of the
+position-servo targets of the wrist slides (x `action.wrist_pos_scale` metres),
+the wrist hinges (x `action.wrist_rot_scale` rad) and the finger joints
+(x `action.joint_scale` of each joint's control range), clipped to the
+actuators' control ranges.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from flax import struct
+import jax
+import jax.numpy as jnp
+import mujoco
+from mujoco import mjx
+import numpy as np
+
+from second_grasp_jax import config as config_lib
+from second_grasp_jax.envs import hand as hand_lib
+from second_grasp_jax.envs import object_bank as bank_lib
+from second_grasp_jax.envs import rewards
+from second_grasp_jax.envs import scene as scene_lib
+
+REWARD_TERMS = ("pose", "contact", "approach", "lift", "goal", "bonus")
+HAND_FOR_ENV = {"ShadowLift": "shadow", "AllegroLift": "allegro",
+                "LeapLift": "leap"}
+
+
+@struct.dataclass
+class State:
+  """Environment state (one world, or a batch under vmap)."""
+
+  data: mjx.Data
+  obs: dict[str, jax.Array]
+  reward: jax.Array
+  done: jax.Array
+  metrics: dict[str, jax.Array]
+  info: dict[str, Any]
+
+  def tree_replace(self, params: dict[str, Any]) -> "State":
+    new = self
+    for k, v in params.items():
+      new = _tree_replace(new, k.split("."), v)
+    return new
+
+
+def _tree_replace(base, attr, val):
+  if not attr:
+    return base
+  if len(attr) == 1:
+    return base.replace(**{attr[0]: val})
+  return base.replace(**{attr[0]: _tree_replace(getattr(base, attr[0]), attr[1:],
+                                                val)})
+
+
+def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
+  """The env config (a locked ConfigDict; override with dotted keys)."""
+  if name not in HAND_FOR_ENV:
+    raise ValueError(f"unknown env {name!r}; known: {sorted(HAND_FOR_ENV)}")
+  return config_lib.locked(dict(
+      hand=HAND_FOR_ENV[name],
+      impl="jax",                 # "jax" (CPU/GPU) or "warp" (MuJoCo Warp, GPU)
+      ctrl_dt=1.0 / 60.0,         # 60 Hz control, as the peers
+      sim_dt=1.0 / 120.0,         # 2 substeps per control step, as the peers
+      episode_length=200,
+      integrator="implicitfast",
+      solver_iterations=4,
+      ls_iterations=6,
+      max_contact_points=24,      # per condim group (object-table, hand-object)
+      max_geom_pairs=12,          # per geom-type group, after a sphere broadphase
+      max_boxes=8,                # P: box slots of the object body
+      max_points=64,              # contact-map points kept per row
+      table_collision="plane",    # "plane" (fast) or "box"
+      hand_table_collision=True,
+      table_friction=1.0,
+      object_friction=1.0,
+      object_condim=4,
+      spawn_height=0.1,           # object origin 0.1 m above the table top
+      goal_height=0.3,            # lift goal 0.3 m above the table top
+      spawn_xy_noise=0.02,        # metres, uniform
+      spawn_yaw_noise=3.14159,    # radians, uniform
+      hand_init=dict(
+          palm_height=0.22,       # palm centre above the table top (m)
+          palm_offset=(0.0, 0.0),  # palm xy offset from the object (m)
+          wrist_rot=(0.0, 0.0, 0.0),  # the three wrist hinge angles
+      ),
+      action=dict(
+          wrist_pos_scale=0.01,   # m per control step
+          wrist_rot_scale=0.05,   # rad per control step
+          joint_scale=0.1,        # fraction of the control range per step
+      ),
+      reward=dict(
+          lambda_w=7.0, lambda_phi=2.0, lambda_theta=0.12,
+          beta=0.55, beta_c=0.25,
+          kappa_decay_steps=80, kappa_floor=0.15,
+          region_threshold=0.02,  # fingertip within 2 cm of a contact point ...
+          touch_threshold=0.01,   # ... and within 1 cm of the object's surface
+          min_fingertips=1,
+          lift_height=0.63, high_height=0.80,
+          # weights of the terms in the total (the paper: all 1)
+          pose=1.0, contact=1.0, approach=1.0, lift=1.0, goal=1.0, bonus=1.0,
+      ),
+      success=dict(radius=0.05, hold_steps=20),
+      bounds=dict(table_margin=0.0, z_min=0.5, z_max=2.0, hand_radius=1.2,
+                  max_speed=50.0),
+      data=dict(
+          objects_dir="", contact_dir="", pseudo_pose_dir="",
+          synthetic_objects=16,   # used when no data dirs are given
+          seed=0,
+      ),
+  ))
+
+
+def validate_config(cfg: config_lib.ConfigDict) -> None:
+  """Raises ValueError naming the first bad key."""
+  def bad(key, why):
+    raise ValueError(f"env config {key}={cfg_get(key)!r}: {why}")
+
+  def cfg_get(key):
+    node = cfg
+    for p in key.split("."):
+      node = node[p]
+    return node
+
+  if cfg.hand not in hand_lib.HAND_NAMES:
+    bad("hand", f"not one of {hand_lib.HAND_NAMES}")
+  if cfg.impl not in ("jax", "warp"):
+    bad("impl", "must be 'jax' or 'warp'")
+  for key in ("ctrl_dt", "sim_dt"):
+    if not cfg_get(key) > 0:
+      bad(key, "must be > 0")
+  n = cfg.ctrl_dt / cfg.sim_dt
+  if abs(n - round(n)) > 1e-6 or round(n) < 1:
+    bad("ctrl_dt", f"must be a whole multiple of sim_dt={cfg.sim_dt}")
+  if cfg.integrator.lower() not in ("euler", "implicitfast"):
+    bad("integrator", "must be 'euler' or 'implicitfast'")
+  if cfg.table_collision not in ("plane", "box"):
+    bad("table_collision", "must be 'plane' or 'box'")
+  for key in ("episode_length", "max_boxes", "max_points", "solver_iterations",
+              "ls_iterations", "success.hold_steps"):
+    if not (isinstance(cfg_get(key), int) and cfg_get(key) >= 1):
+      bad(key, "must be an int >= 1")
+  if cfg.object_condim not in (1, 3, 4, 6):
+    bad("object_condim", "must be 1, 3, 4 or 6")
+  if not cfg.success.radius > 0:
+    bad("success.radius", "must be > 0")
+  if not 0 <= cfg.reward.kappa_floor <= 1:
+    bad("reward.kappa_floor", "must be in [0, 1]")
+  if len(cfg.hand_init.wrist_rot) != 3:
+    bad("hand_init.wrist_rot", "needs 3 angles")
+
+
+def wrist_fk(chain: scene_lib.WristChain, q: jax.Array):
+  """Forward kinematics of the wrist chain, as mj_kinematics does it.
+
+  Args:
+    chain: the chain from the world to the wrist body.
+    q: (6,) wrist joint values (slides x, y, z, hinges).
+
+  Returns:
+    (pos (3,), quat (4,)) of the wrist body in the chain's root frame (the world,
+    or the object frame for a pseudo pose).
+  """
+  pos = jnp.zeros(3, q.dtype)
+  quat = jnp.array([1.0, 0.0, 0.0, 0.0], q.dtype)
+  for b in range(len(chain.joints)):
+    pos = pos + rewards.quat_rotate(quat, jnp.asarray(chain.body_pos[b], q.dtype))
+    quat = rewards.quat_mul(quat, jnp.asarray(chain.body_quat[b], q.dtype))
+    for jtype, axis, jpos, k in chain.joints[b]:
+      axis = jnp.asarray(axis, q.dtype)
+      jpos = jnp.asarray(jpos, q.dtype)
+      if jtype == mujoco.mjtJoint.mjJNT_SLIDE:
+        pos = pos + rewards.quat_rotate(quat, axis) * q[k]
+      elif jtype == mujoco.mjtJoint.mjJNT_HINGE:
+        anchor = pos + rewards.quat_rotate(quat, jpos)
+        half = 0.5 * q[k]
+        qloc = jnp.concatenate([jnp.cos(half)[None], jnp.sin(half) * axis])
+        quat = rewards.quat_mul(quat, qloc)
+        quat = quat / jnp.linalg.norm(quat)
+        pos = anchor - rewards.quat_rotate(quat, jpos)
+      else:
+        raise ValueError("the wrist chain may only hold slide and hinge joints")
+  return pos, quat
+
+
+def _rot6d(quat: jax.Array) -> jax.Array:
+  mat = rewards.quat_to_mat(quat)
+  return jnp.concatenate([mat[:, 0], mat[:, 1]])
+
+
+class LiftEnv:
+  """Grasp-and-lift with per-world objects; one world per call (vmap to batch)."""
+
+  def __init__(self, config: config_lib.ConfigDict | None = None,
+               bank: bank_lib.ObjectBank | None = None,
+               hand: hand_lib.HandInfo | None = None):
+    """Builds the scene, the MJX model and the object bank.
+
+    Args:
+      config: `default_config(...)` with overrides; validated here.
+      bank: an ObjectBank; when None it is loaded from config.data.* dirs, or
+        made synthetic (config.data.synthetic_objects rows) if they are empty.
+      hand: a HandInfo; when None, `hand.load_hand(config.hand)`.
+
+    Raises:
+      ValueError: naming the bad config key or input.
+    """
+    config = config or default_config()
+    validate_config(config)
+    self._config = config
+    self._hand = hand or hand_lib.load_hand(config.hand)
+    self._mj_model, self._idx = scene_lib.build(self._hand, config)
+    self._chain = scene_lib.wrist_chain(self._mj_model, self._idx)
+    if config.impl == "warp":
+      try:
+        import mujoco_warp  # noqa: F401  pylint: disable=g-import-not-at-top,unused-import
+      except ImportError as e:
+        raise ValueError("env.impl='warp' needs MuJoCo Warp (pip install "
+                         "mujoco-warp, GPU only); use impl='jax' here") from e
+    self._mjx_model = mjx.put_model(self._mj_model, impl=config.impl)
+    self._n_substeps = int(round(config.ctrl_dt / config.sim_dt))
+    self.row_names: list[str] = []
+    self.skipped: list[str] = []
+    nq_hand = len(self._idx.hand_qpos)
+    num_tips = len(self._idx.fingertip_sites)
+    if bank is None:
+      d = config.data
+      if d.objects_dir or d.contact_dir or d.pseudo_pose_dir:
+        bank, self.row_names, self.skipped = bank_lib.load(
+            d.objects_dir, d.contact_dir, d.pseudo_pose_dir, config.max_boxes,
+            nq_hand, num_tips, max_points=config.max_points)
+      else:
+        bank = bank_lib.synthetic(d.synthetic_objects, config.max_boxes, nq_hand,
+                                  num_tips, seed=d.seed)
+    self._check_bank(bank, nq_hand, num_tips)
+    self._bank = bank
+    if not self.row_names:
+      self.row_names = [f"row{k}" for k in range(bank.size)]
+    self._setup_init_pose()
+
+  # --------------------------------------------------------------------------
+  # Properties (Playground names).
+
+  @property
+  def mj_model(self) -> mujoco.MjModel:
+    return self._mj_model
+
+  @property
+  def mjx_model(self) -> mjx.Model:
+    return self._mjx_model
+
+  @property
+  def config(self) -> config_lib.ConfigDict:
+    return self._config
+
+  @property
+  def bank(self) -> bank_lib.ObjectBank:
+    return self._bank
+
+  @property
+  def index(self) -> scene_lib.SceneIndex:
+    return self._idx
+
+  @property
+  def dt(self) -> float:
+    return self._config.ctrl_dt
+
+  @property
+  def action_size(self) -> int:
+    return 6 + len(self._idx.finger_ctrl)
+
+  @property
+  def observation_size(self) -> dict[str, tuple[int, ...]]:
+    abstract = jax.eval_shape(self.reset, jax.random.PRNGKey(0))
+    return jax.tree_util.tree_map(lambda x: x.shape, abstract.obs)
+
+  @property
+  def backend(self) -> str:
+    return "mjx"
+
+  @property
+  def unwrapped(self) -> "LiftEnv":
+    return self
+
+  # --------------------------------------------------------------------------
+  # Construction helpers.
+
+  def _check_bank(self, bank, nq_hand, num_tips):
+    if bank.max_boxes != self._config.max_boxes:
+      raise ValueError(f"bank has {bank.max_boxes} box slots but env.max_boxes="
+                       f"{self._config.max_boxes}")
+    if bank.pseudo_h.shape[1] != nq_hand:
+      raise ValueError(f"bank pseudo_h has {bank.pseudo_h.shape[1]} columns; hand "
+                       f"{self._hand.name!r} needs 6 + {nq_hand - 6}")
+    if bank.fingertip_targets.shape[1] != num_tips:
+      raise ValueError(f"bank fingertip_targets has {bank.fingertip_targets.shape[1]}"
+                       f" fingers; hand {self._hand.name!r} has {num_tips}")
+
+  def _setup_init_pose(self):
+    """Initial qpos/ctrl: open hand, palm `hand_init.palm_height` above the table."""
+    m, idx, cfg = self._mj_model, self._idx, self._config
+    d = mujoco.MjData(m)
+    qpos = m.qpos0.copy()
+    jnt_of_qpos = {int(m.jnt_qposadr[j]): j for j in range(m.njnt)}
+    for adr in idx.finger_qpos:  # zero clipped into the joint range
+      j = jnt_of_qpos[int(adr)]
+      lo, hi = m.jnt_range[j] if m.jnt_limited[j] else (-np.inf, np.inf)
+      qpos[adr] = np.clip(0.0, lo, hi)
+    qpos[idx.wrist_qpos[3:]] = np.asarray(cfg.hand_init.wrist_rot)
+    qpos[idx.wrist_qpos[:3]] = 0.0
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(m, d)
+    top = 2 * scene_lib.TABLE_HALF[2]
+    target = np.array([cfg.hand_init.palm_offset[0], cfg.hand_init.palm_offset[1],
+                       top + cfg.hand_init.palm_height])
+    qpos[idx.wrist_qpos[:3]] = target - d.site_xpos[idx.palm_site]
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(m, d)
+    err = np.linalg.norm(d.site_xpos[idx.palm_site] - target)
+    if err > 0.01:
+      raise ValueError(f"hand {self._hand.name!r}: the wrist slides are not "
+                       "world-aligned; cannot place the palm (error "
+                       f"{err:.3f} m)")
+    ctrl = np.zeros(m.nu)
+    act_qpos = m.jnt_qposadr[m.actuator_trnid[:, 0]]
+    ctrl[:] = qpos[act_qpos]
+    ctrl = np.clip(ctrl, m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1])
+    self._qpos0 = jnp.asarray(qpos, jnp.float32)
+    self._ctrl0 = jnp.asarray(ctrl, jnp.float32)
+    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+    self._ctrl_lo = jnp.asarray(lo, jnp.float32)
+    self._ctrl_hi = jnp.asarray(hi, jnp.float32)
+    scale = np.zeros(m.nu)
+    scale[idx.wrist_ctrl[:3]] = cfg.action.wrist_pos_scale
+    scale[idx.wrist_ctrl[3:]] = cfg.action.wrist_rot_scale
+    scale[idx.finger_ctrl] = cfg.action.joint_scale * (hi - lo)[idx.finger_ctrl]
+    self._action_scale = jnp.asarray(scale, jnp.float32)
+    # action index -> actuator id (wrist 6, then fingers)
+    self._action_to_ctrl = np.concatenate([idx.wrist_ctrl, idx.finger_ctrl])
+    self._data0 = mjx.make_data(self._mjx_model)
+
+  # --------------------------------------------------------------------------
+  # Per-world model.
+
+  def world_model(self, row: jax.Array) -> mjx.Model:
+    """The MJX model holding bank row `row` as its object."""
+    return bank_lib.write_object(self._mjx_model, self._bank, row,
+                                 self._idx.object_geoms, self._idx.object_body,
+                                 self._idx.object_dof)
+
+  # --------------------------------------------------------------------------
+  # Reset / step.
+
+  def reset(self, rng: jax.Array) -> State:
+    """Resets one world with an object row drawn from `rng`."""
+    rng, key = jax.random.split(rng)
+    row = jax.random.randint(key, (), 0, self._bank.size)
+    return self.reset_with_object(rng, row)
+
+  def reset_with_object(self, rng: jax.Array, row: jax.Array) -> State:
+    """Resets one world holding bank row `row` (() int32)."""
+    cfg = self._config
+    idx = self._idx
+    row = jnp.asarray(row, jnp.int32)
+    rng, k_xy, k_yaw = jax.random.split(rng, 3)
+    model = self.world_model(row)
+    xy = jax.random.uniform(k_xy, (2,), minval=-cfg.spawn_xy_noise,
+                            maxval=cfg.spawn_xy_noise)
+    yaw = jax.random.uniform(k_yaw, (), minval=-cfg.spawn_yaw_noise,
+                             maxval=cfg.spawn_yaw_noise)
+    top = 2 * scene_lib.TABLE_HALF[2]
+    obj_pos = jnp.array([0.0, 0.0, top + cfg.spawn_height]).at[:2].set(xy)
+    obj_quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+    qpos = self._qpos0
+    qpos = qpos.at[idx.object_qpos:idx.object_qpos + 3].set(obj_pos)
+    qpos = qpos.at[idx.object_qpos + 3:idx.object_qpos + 7].set(obj_quat)
+    qpos = qpos.at[idx.wrist_qpos[:2]].add(xy)  # the hand follows the object
+    ctrl = self._ctrl0.at[idx.wrist_ctrl[:2]].add(xy)
+    data = self._data0.replace(qpos=qpos, qvel=jnp.zeros_like(self._data0.qvel),
+                               ctrl=ctrl)
+    data = mjx.forward(model, data)
+    goal = jnp.array([xy[0], xy[1], top + cfg.goal_height])
+    n_fingers = len(idx.finger_ctrl)
+    info = {
+        "rng": rng,
+        "object_id": row,
+        "goal": goal,
+        "qpos0": qpos,
+        "ctrl0": ctrl,
+        "t": jnp.zeros((), jnp.float32),
+        "hold_steps": jnp.zeros(()),
+        "success": jnp.zeros(()),
+        "success_latched": jnp.zeros(()),
+        "sad": jnp.zeros(()),
+        "sad_at_success": jnp.full((), -1.0),  # -1: no success yet
+        "theta": qpos[idx.finger_qpos],
+        "theta_at_success": jnp.zeros(n_fingers),
+        "last_action": jnp.zeros(self.action_size),
+        "nan_resets": jnp.zeros(()),
+    }
+    quantities = self._quantities(data, info)
+    obs = self._observe(data, info, quantities)
+    metrics = {f"reward/{k}": jnp.zeros(()) for k in REWARD_TERMS}
+    metrics.update({
+        "reward/track": jnp.zeros(()), "track/dw": jnp.zeros(()),
+        "track/dphi": jnp.zeros(()), "track/dtheta": jnp.zeros(()),
+        "contact/b": jnp.zeros(()), "contact/sad": jnp.zeros(()),
+        "success": jnp.zeros(()), "success_latched": jnp.zeros(()),
+        "object_height": jnp.zeros(()), "nan_resets": jnp.zeros(()),
+    })
+    return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
+
+  def step(self, state: State, action: jax.Array) -> State:
+    """Advances one world by one control step (ctrl_dt / sim_dt substeps)."""
+    cfg = self._config
+    idx = self._idx
+    info = dict(state.info)
+    row = info["object_id"]
+    model = self.world_model(row)
+    action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
+    data = state.data
+    ctrl = data.ctrl.at[self._action_to_ctrl].add(
+        action * self._action_scale[self._action_to_ctrl])
+    ctrl = jnp.clip(ctrl, self._ctrl_lo, self._ctrl_hi)
+    data = data.replace(ctrl=ctrl)
+    data = jax.lax.fori_loop(0, self._n_substeps,
+                             lambda _, d: mjx.step(model, d), data)
+
+    q = self._quantities(data, info)
+    terms, extras = self._reward_terms(q, info, action)
+    rc = cfg.reward
+    reward = sum(getattr(rc, k) * terms[k] for k in REWARD_TERMS)
+
+    hold, success, latched = rewards.success_update(
+        info["hold_steps"], info["success"], info["success_latched"],
+        q["goal_dist"], cfg.success.radius, cfg.success.hold_steps)
+    first_success = (success > 0) & (info["success"] <= 0)
+    theta = data.qpos[idx.finger_qpos]
+    info.update(
+        t=info["t"] + 1.0, hold_steps=hold, success=success,
+        success_latched=latched, sad=extras["sad"], theta=theta,
+        sad_at_success=jnp.where(first_success, extras["sad"],
+                                 info["sad_at_success"]),
+        theta_at_success=jnp.where(first_success, theta,
+                                   info["theta_at_success"]),
+        last_action=action)
+
+    bad = self._is_bad(data, q)
+    obs = self._observe(data, info, q)
+    obs = jax.tree_util.tree_map(
+        lambda x: jnp.where(bad, 0.0, jnp.nan_to_num(x, posinf=0.0, neginf=0.0)),
+        obs)
+    reward = jnp.where(bad, 0.0, reward)
+    data, info = self._reset_bad(data, info, bad)
+
+    metrics = {f"reward/{k}": jnp.where(bad, 0.0, getattr(rc, k) * terms[k])
+               for k in REWARD_TERMS}
+    metrics.update({
+        "reward/track": extras["track"], "track/dw": extras["dw"],
+        "track/dphi": extras["dphi"], "track/dtheta": extras["dtheta"],
+        "contact/b": extras["b"], "contact/sad": extras["sad"],
+        "success": success, "success_latched": latched,
+        "object_height": q["object_pos"][2] - 2 * scene_lib.TABLE_HALF[2],
+        "nan_resets": bad.astype(jnp.float32),
+    })
+    metrics = {k: jnp.where(bad, 0.0, jnp.nan_to_num(v)) if k != "nan_resets"
+               else v for k, v in metrics.items()}
+    done = bad.astype(jnp.float32)
+    return state.replace(data=data, obs=obs, reward=reward, done=done,
+                         metrics=metrics, info=info)
+
+  # --------------------------------------------------------------------------
+  # Internals.
+
+  def _quantities(self, data: mjx.Data, info: dict) -> dict[str, jax.Array]:
+    """World-frame quantities the reward and the observation share."""
+    idx = self._idx
+    b = self._bank
+    row = info["object_id"]
+    obj_pos = data.xpos[idx.object_body]
+    obj_quat = data.xquat[idx.object_body]
+    tips = data.site_xpos[idx.fingertip_sites]
+    obj_conj = rewards.quat_conj(obj_quat)
+    tips_obj = rewards.quat_rotate(obj_conj[None], tips - obj_pos)
+    h_ref = b.pseudo_h[row]
+    ref_pos_obj, ref_quat_obj = wrist_fk(self._chain, h_ref[:6])
+    ref_pos = obj_pos + rewards.quat_rotate(obj_quat, ref_pos_obj)
+    ref_quat = rewards.quat_mul(obj_quat, ref_quat_obj)
+    region_dist = rewards.region_distance(tips_obj, b.contact_points[row],
+                                          b.contact_valid[row])
+    surface_dist = rewards.box_sdf(tips_obj, b.box_center[row], b.box_quat[row],
+                                   b.box_half[row], b.box_valid[row])
+    obj_vel = data.qvel[idx.object_dof:idx.object_dof + 6]
+    return {
+        "object_pos": obj_pos, "object_quat": obj_quat,
+        "object_linvel": obj_vel[:3],
+        "object_angvel": rewards.quat_rotate(obj_quat, obj_vel[3:]),
+        "tips": tips, "tips_obj": tips_obj,
+        "palm": data.site_xpos[idx.palm_site],
+        "wrist_pos": data.xpos[idx.wrist_body],
+        "wrist_quat": data.xquat[idx.wrist_body],
+        "ref_pos": ref_pos, "ref_quat": ref_quat, "ref_theta": h_ref[6:],
+        "theta": data.qpos[idx.finger_qpos],
+        "region_dist": region_dist, "surface_dist": surface_dist,
+        "goal_dist": jnp.linalg.norm(obj_pos - info["goal"]),
+    }
+
+  def _reward_terms(self, q, info, action):
+    rc = self._config.reward
+    dw, dphi, dtheta = rewards.track_errors(q["wrist_pos"], q["wrist_quat"],
+                                            q["theta"], q["ref_pos"],
+                                            q["ref_quat"], q["ref_theta"])
+    track = rewards.track_score(dw, dphi, dtheta, rc.lambda_w, rc.lambda_phi,
+                                rc.lambda_theta)
+    kappa = rewards.pose_weight(info["t"], rc.kappa_decay_steps, rc.kappa_floor)
+    b, on_region, touching = rewards.contact_indicator(
+        q["region_dist"], q["surface_dist"], rc.region_threshold,
+        rc.touch_threshold, rc.min_fingertips)
+    task = rewards.task_terms(q["tips"], q["palm"], q["object_pos"], info["goal"],
+                              action[2], rc.lift_height, rc.high_height,
+                              success_radius=self._config.success.radius)
+    terms = {
+        "pose": rewards.pose_reward(track, kappa, rc.beta),
+        "contact": rewards.contact_reward(track, b, rc.beta_c),
+        "approach": task["approach"], "lift": task["lift"],
+        "goal": task["goal"], "bonus": task["bonus"],
+    }
+    extras = {"track": track, "dw": dw, "dphi": dphi, "dtheta": dtheta, "b": b,
+              "on_region": on_region, "touching": touching, "gate": task["gate"],
+              "sad": rewards.success_affordance_distance(q["region_dist"],
+                                                         touching)}
+    return terms, extras
+
+  def _observe(self, data, info, q) -> dict[str, jax.Array]:
+    """Actor ("state") and critic ("privileged_state") observations."""
+    idx, b, cfg = self._idx, self._bank, self._config
+    row = info["object_id"]
+    obj = q["object_pos"]
+    ctrl_mid = 0.5 * (self._ctrl_hi + self._ctrl_lo)
+    ctrl_half = jnp.maximum(0.5 * (self._ctrl_hi - self._ctrl_lo), 1e-6)
+    ctrl_norm = ((data.ctrl - ctrl_mid) / ctrl_half)[self._action_to_ctrl]
+    table_top = 2 * scene_lib.TABLE_HALF[2]
+    actor = jnp.concatenate([
+        data.qpos[idx.finger_qpos],                    # d_theta
+        data.qpos[idx.wrist_qpos],                     # 6
+        (q["tips"] - obj).ravel(),                     # 3F
+        q["wrist_pos"] - obj, _rot6d(q["wrist_quat"]),  # 3 + 6
+        q["palm"] - obj,                               # 3
+        obj - jnp.array([0.0, 0.0, table_top]),        # 3
+        _rot6d(q["object_quat"]),                      # 6
+        q["object_linvel"], q["object_angvel"],        # 3 + 3
+        info["goal"] - obj,                            # 3
+        b.geo[row],                                    # P * 10
+        b.region[row],                                 # 9
+        ctrl_norm,                                     # 6 + d_theta
+        info["last_action"],                           # 6 + d_theta
+        (info["t"] / cfg.episode_length)[None],        # 1
+    ])
+    targets_world = obj + rewards.quat_rotate(q["object_quat"][None],
+                                              b.fingertip_targets[row])
+    rc = cfg.reward
+    dw, dphi, dtheta = rewards.track_errors(q["wrist_pos"], q["wrist_quat"],
+                                            q["theta"], q["ref_pos"],
+                                            q["ref_quat"], q["ref_theta"])
+    critic = jnp.concatenate([
+        actor,
+        b.pseudo_h[row],                               # 6 + d_theta
+        q["ref_pos"] - q["wrist_pos"],                 # 3
+        jnp.stack([dw, dphi, dtheta]),                 # 3
+        jnp.minimum(q["region_dist"], 1.0),            # F
+        jnp.clip(q["surface_dist"], -1.0, 1.0),        # F
+        (q["surface_dist"] < rc.touch_threshold).astype(jnp.float32),  # F
+        (targets_world - q["tips"]).ravel(),           # 3F
+        b.mass[row][None],                             # 1
+        data.qvel[idx.hand_dof] * 0.1,                 # 6 + d_theta
+        info["success"][None], info["hold_steps"][None] / cfg.success.hold_steps,
+    ])
+    return {"state": actor, "privileged_state": critic}
+
+  def _is_bad(self, data, q) -> jax.Array:
+    """A world that went NaN/inf, unstable or out of bounds."""
+    bc = self._config.bounds
+    finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+    obj = q["object_pos"]
+    half = scene_lib.TABLE_HALF
+    off_table = ((jnp.abs(obj[0]) > half[0] + bc.table_margin) |
+                 (jnp.abs(obj[1]) > half[1] + bc.table_margin))
+    z_bad = (obj[2] < bc.z_min) | (obj[2] > bc.z_max)
+    hand_far = jnp.linalg.norm(q["wrist_pos"] - jnp.array([0.0, 0.0, 0.6])) > bc.hand_radius
+    fast = jnp.max(jnp.abs(data.qvel)) > bc.max_speed * 100.0
+    obj_fast = jnp.linalg.norm(q["object_linvel"]) > bc.max_speed
+    bad = ~finite | off_table | z_bad | hand_far | fast | obj_fast
+    return jnp.where(jnp.isnan(obj).any(), True, bad)
+
+  def _reset_bad(self, data, info, bad):
+    """Puts bad worlds back at their episode's initial state (counted)."""
+    idx = self._idx
+    sel = lambda a, b: jnp.where(bad, a, b)
+    data = data.replace(
+        qpos=sel(info["qpos0"], data.qpos),
+        qvel=sel(jnp.zeros_like(data.qvel), data.qvel),
+        ctrl=sel(info["ctrl0"], data.ctrl),
+        qacc_warmstart=sel(jnp.zeros_like(data.qacc_warmstart),
+                           data.qacc_warmstart))
+    info = dict(info)
+    info["nan_resets"] = info["nan_resets"] + bad.astype(jnp.float32)
+    for k in ("t", "hold_steps", "success", "success_latched"):
+      info[k] = sel(jnp.zeros_like(info[k]), info[k])
+    info["sad_at_success"] = sel(jnp.full((), -1.0), info["sad_at_success"])
+    info["sad"] = sel(jnp.zeros(()), jnp.nan_to_num(info["sad"]))
+    info["theta"] = sel(info["qpos0"][idx.finger_qpos], jnp.nan_to_num(info["theta"]))
+    return data, info

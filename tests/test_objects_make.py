@@ -87,10 +87,10 @@ def test_same_seed_same_bytes_and_resume(small_dataset, tmp_path):
   assert (tmp_path / "hammer_0001" / "mesh.ply").stat().st_mtime_ns == stamp
 
 
-def test_coacd_dataset_is_deterministic(tmp_path):
+def test_coacd_dataset_is_deterministic_for_any_worker_count(tmp_path):
   kw = dict(n_per_category=1, seed=0, categories=["hammer", "box"])
   a = dataset.make_dataset(tmp_path / "a", **kw)
-  b = dataset.make_dataset(tmp_path / "b", **kw)
+  b = dataset.make_dataset(tmp_path / "b", **kw, workers=2)
   assert a.read_bytes() == b.read_bytes()
   m = dataset.load_manifest(a)
   assert {o.collision_method for o in m.objects} == {"coacd"}

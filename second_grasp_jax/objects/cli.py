@@ -9,7 +9,7 @@ def _make(args: argparse.Namespace) -> int:
   from second_grasp_jax.objects import dataset
   categories = args.categories.split(",") if args.categories else None
   path = dataset.make_dataset(args.out, args.n_per_category, args.seed, categories,
-                              config_overrides=args.set)
+                              config_overrides=args.set, workers=args.workers)
   m = dataset.load_manifest(path)
   print(f"{len(m.objects)} objects ({m.info['counts']}), {len(m.skipped)} skipped -> {path}")
   return 0 if m.objects else 1
@@ -39,6 +39,8 @@ def register(subparsers) -> None:
   mk.add_argument("--seed", type=int, default=0, help="dataset seed")
   mk.add_argument("--categories", default="",
                   help="comma-separated subset of categories (default: all)")
+  mk.add_argument("--workers", type=int, default=1,
+                  help="processes building objects in parallel (same bytes for any count)")
   mk.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                   help="config override, e.g. --set collision.method=parts (repeatable)")
   mk.set_defaults(func=_make)

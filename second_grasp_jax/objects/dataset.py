@@ -257,14 +257,37 @@ def _scale_of(mesh: trimesh.Trimesh) -> float:
   return float(np.linalg.norm(mesh.extents) / 2)
 
 
+def _make_one(out: pathlib.Path, object_id: str, category: str, obj_seed: int, split: str,
+              fingerprint: str, cfg: ConfigDict) -> ObjectRecord:
+  lm, params = cats.generate(category, obj_seed)
+  mesh = lm.to_trimesh()
+  return _write_object(
+      out, object_id, mesh, lm.face_part, cfg, category=category, split=split,
+      scale=round(_scale_of(mesh), 6), scale_extent="half_diagonal",
+      part_names=list(lm.part_names), source=f"procedural:{category}", seed=obj_seed,
+      params=params, fingerprint=fingerprint)
+
+
+def _make_one_worker(args) -> tuple[str, Any]:
+  """Process-pool entry: ("ok", record json) or ("error", reason)."""
+  out, object_id, category, obj_seed, split, fingerprint, cfg_dict = args
+  try:
+    rec = _make_one(pathlib.Path(out), object_id, category, obj_seed, split, fingerprint,
+                    locked(cfg_dict))
+    return "ok", rec.to_json()
+  except Exception as e:  # reported by the parent, which skips the object
+    return "error", f"{type(e).__name__}: {e}"
+
+
 def make_dataset(out_dir: str | pathlib.Path, n_per_category: int, seed: int = 0,
                  categories: Sequence[str] | None = None,
-                 config_overrides=None) -> pathlib.Path:
+                 config_overrides=None, workers: int = 1) -> pathlib.Path:
   """Makes `n_per_category` procedural objects of each category.
 
   Seen categories are split into "train" and "test_seen" instances
   (config `test_fraction`), unseen categories are "test_unseen". Same seed, same
-  bytes; objects already on disk with matching hashes are kept (resume).
+  bytes (whatever `workers`); objects already on disk with matching hashes are
+  kept (resume).
 
   Args:
     out_dir: the dataset directory.
@@ -272,45 +295,60 @@ def make_dataset(out_dir: str | pathlib.Path, n_per_category: int, seed: int = 0
     seed: the dataset seed.
     categories: a subset of `categories.CATEGORIES` (default: all).
     config_overrides: dotted-key overrides of `default_config()`.
+    workers: processes building objects in parallel (CoACD dominates: use the
+      machine's cores for large datasets).
 
   Returns:
     The manifest path.
 
   Raises:
-    ValueError: for an unknown category or n_per_category < 1.
+    ValueError: for an unknown category, n_per_category < 1 or workers < 1.
   """
   cfg = _cfg(config_overrides)
   if n_per_category < 1:
     raise ValueError(f"n_per_category must be >= 1, got {n_per_category}")
+  if workers < 1:
+    raise ValueError(f"workers must be >= 1, got {workers}")
   categories = list(cats.CATEGORIES if categories is None else categories)
   unknown = [c for c in categories if c not in cats.CATEGORIES]
   if unknown:
     raise ValueError(f"unknown categories {unknown}; known: {list(cats.CATEGORIES)}")
   out = pathlib.Path(out_dir)
   out.mkdir(parents=True, exist_ok=True)
-  jobs = [(c, i) for c in categories for i in range(n_per_category)]
+  results: dict[str, ObjectRecord | str] = {}
+  todo = []
+  for category in categories:
+    for i in range(n_per_category):
+      object_id = f"{category}_{i:04d}"
+      obj_seed = instance_seed(seed, category, i)
+      split = cats.split_of(category, i, n_per_category, cfg.test_fraction)
+      fingerprint = io.tree_fingerprint(GENERATOR_VERSION, category, obj_seed, split,
+                                        cfg.collision.to_dict(), cfg.mass.to_dict())
+      rec = _existing_record(out / object_id, fingerprint)
+      results[object_id] = rec
+      if rec is None:
+        todo.append((str(out), object_id, category, obj_seed, split, fingerprint,
+                     cfg.to_dict()))
+  if workers > 1 and len(todo) > 1:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    # spawn, not fork: the parent may hold JAX / native thread pools.
+    with cf.ProcessPoolExecutor(min(workers, len(todo)), mp_context=mp.get_context("spawn")) as ex:
+      outcomes = progress(ex.map(_make_one_worker, todo), desc="objects", total=len(todo),
+                          unit="obj")
+      for job, (status, value) in zip(todo, outcomes):
+        results[job[1]] = (ObjectRecord.from_json(value, out) if status == "ok" else value)
+  else:
+    for job in progress(todo, desc="objects", unit="obj"):
+      status, value = _make_one_worker(job)
+      results[job[1]] = ObjectRecord.from_json(value, out) if status == "ok" else value
   records, skipped = [], []
-  for category, i in progress(jobs, desc="objects", unit="obj"):
-    object_id = f"{category}_{i:04d}"
-    obj_seed = instance_seed(seed, category, i)
-    split = cats.split_of(category, i, n_per_category, cfg.test_fraction)
-    fingerprint = io.tree_fingerprint(GENERATOR_VERSION, category, obj_seed, split,
-                                      cfg.collision.to_dict(), cfg.mass.to_dict())
-    rec = _existing_record(out / object_id, fingerprint)
-    if rec is None:
-      try:
-        lm, params = cats.generate(category, obj_seed)
-        mesh = lm.to_trimesh()
-        rec = _write_object(
-            out, object_id, mesh, lm.face_part, cfg, category=category, split=split,
-            scale=round(_scale_of(mesh), 6), scale_extent="half_diagonal",
-            part_names=list(lm.part_names), source=f"procedural:{category}", seed=obj_seed,
-            params=params, fingerprint=fingerprint)
-      except Exception as e:  # one bad object never kills the batch
-        warn(f"{object_id}: {type(e).__name__}: {e}")
-        skipped.append(dict(source=object_id, reason=f"{type(e).__name__}: {e}"))
-        continue
-    records.append(rec)
+  for object_id, rec in results.items():
+    if isinstance(rec, ObjectRecord):
+      records.append(rec)
+    else:  # one bad object never kills the batch
+      warn(f"{object_id}: {rec}")
+      skipped.append(dict(source=object_id, reason=rec))
   _report_skipped(skipped)
   return _write_manifest(
       out, records, skipped, kind="procedural", seed=seed, n_per_category=n_per_category,

@@ -1,0 +1,170 @@
+"""Benchmark of the object library: `python -m second_grasp_jax.objects.bench`.
+
+Measures (wall clock, this process, one core unless --workers says more):
+  1. geometry: generating N procedural part-labelled meshes (no files);
+  2. dataset: `make_dataset` writing N objects with the cheap collision method
+     ("parts": hull per labelled part), files and manifest included;
+  3. coacd: CoACD decomposition seconds per object on a subset (it dominates;
+     1,000 objects would take too long on a 2-core CPU, so it is measured on a
+     subset of every category and reported per object).
+Writes docs/results/objects.json and docs/benchmarks/objects.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import platform
+import statistics
+import tempfile
+import time
+
+import numpy as np
+
+
+def _hardware() -> dict:
+  cpu = platform.processor() or "unknown"
+  try:
+    for line in open("/proc/cpuinfo", encoding="utf-8"):
+      if line.startswith("model name"):
+        cpu = line.split(":", 1)[1].strip()
+        break
+  except OSError:
+    pass
+  import os
+  hw = dict(cpu=cpu, cpu_count=os.cpu_count(), python=platform.python_version())
+  try:
+    import jax
+    hw["jax_devices"] = [f"{d.platform}:{getattr(d, 'device_kind', '')}" for d in jax.devices()]
+  except Exception as e:  # jax is not needed here; record why it is missing
+    hw["jax_devices"] = [f"unavailable ({type(e).__name__})"]
+  return hw
+
+
+def bench_geometry(n: int) -> dict:
+  from second_grasp_jax.objects import categories as cats
+  jobs = [(cats.CATEGORIES[i % len(cats.CATEGORIES)], i) for i in range(n)]
+  faces = []
+  t0 = time.perf_counter()
+  for cat, i in jobs:
+    lm, _ = cats.generate(cat, 1000 + i)
+    faces.append(len(lm.faces))
+  dt = time.perf_counter() - t0
+  return dict(n=n, seconds=round(dt, 3), objects_per_s=round(n / dt, 1),
+              faces_mean=round(float(np.mean(faces)), 1), faces_max=int(np.max(faces)))
+
+
+def bench_dataset(n: int, workers: int) -> dict:
+  from second_grasp_jax.objects import categories as cats
+  from second_grasp_jax.objects import dataset
+  per_cat = max(1, int(np.ceil(n / len(cats.CATEGORIES))))
+  with tempfile.TemporaryDirectory() as tmp:
+    t0 = time.perf_counter()
+    path = dataset.make_dataset(tmp, per_cat, seed=0, workers=workers,
+                                config_overrides={"collision.method": "parts"})
+    dt = time.perf_counter() - t0
+    m = dataset.load_manifest(path)
+    t1 = time.perf_counter()
+    dataset.make_dataset(tmp, per_cat, seed=0, workers=workers,
+                         config_overrides={"collision.method": "parts"})
+    resume = time.perf_counter() - t1
+    size = sum(p.stat().st_size for p in pathlib.Path(tmp).rglob("*") if p.is_file())
+  n_done = len(m.objects)
+  return dict(n=n_done, workers=workers, collision_method="parts", seconds=round(dt, 3),
+              objects_per_s=round(n_done / dt, 1), resume_seconds=round(resume, 3),
+              megabytes=round(size / 2 ** 20, 2), skipped=len(m.skipped))
+
+
+def bench_coacd(per_category: int) -> dict:
+  from second_grasp_jax.objects import categories as cats
+  from second_grasp_jax.objects import collision as coll
+  from second_grasp_jax.objects import dataset
+  cfg = dataset.default_config()
+  rows, per_cat = [], {}
+  for cat in cats.CATEGORIES:
+    for i in range(per_category):
+      lm, _ = cats.generate(cat, 2000 + i)
+      mesh = lm.to_trimesh()
+      t0 = time.perf_counter()
+      arrays, method = coll.build_collision(mesh, lm.face_part, cfg.collision, cfg.mass)
+      dt = time.perf_counter() - t0
+      rows.append(dict(category=cat, seconds=dt, method=method,
+                       pieces=int((arrays["piece_nverts"] > 0).sum())))
+      per_cat.setdefault(cat, []).append(dt)
+  secs = [r["seconds"] for r in rows]
+  return dict(n=len(rows), seconds_per_object_mean=round(statistics.mean(secs), 3),
+              seconds_per_object_median=round(statistics.median(secs), 3),
+              seconds_per_object_max=round(max(secs), 3),
+              pieces_mean=round(statistics.mean(r["pieces"] for r in rows), 2),
+              fallbacks=sum(r["method"] != "coacd" for r in rows),
+              per_category_mean_s={c: round(statistics.mean(v), 3) for c, v in per_cat.items()},
+              settings={k: cfg.collision[k] for k in ("threshold", "max_pieces", "resolution",
+                                                      "mcts_iterations", "mcts_nodes",
+                                                      "mcts_max_depth", "preprocess_mode")})
+
+
+def _markdown(res: dict) -> str:
+  g, d, c = res["geometry"], res["dataset"], res["coacd"]
+  hw = res["hardware"]
+  lines = [
+      "# Objects benchmark",
+      "",
+      f"Machine: {hw['cpu']} ({hw['cpu_count']} cores), jax devices {hw['jax_devices']}.",
+      f"Command: `{res['command']}`. Single process unless workers > 1.",
+      "",
+      "| measurement | objects | seconds | per object | notes |",
+      "|---|---:|---:|---:|---|",
+      f"| procedural geometry (mesh + part labels, no files) | {g['n']} | {g['seconds']} | "
+      f"{1000 * g['seconds'] / g['n']:.1f} ms | {g['faces_mean']:.0f} faces mean, "
+      f"{g['faces_max']} max |",
+      f"| `make_dataset`, collision=parts (files + manifest) | {d['n']} | {d['seconds']} | "
+      f"{1000 * d['seconds'] / d['n']:.1f} ms | workers={d['workers']}, {d['megabytes']} MB; "
+      f"resume re-run {d['resume_seconds']} s |",
+      f"| CoACD collision (default cheap settings) | {c['n']} | "
+      f"{round(c['seconds_per_object_mean'] * c['n'], 2)} | {c['seconds_per_object_mean']} s "
+      f"mean, {c['seconds_per_object_median']} s median, {c['seconds_per_object_max']} s max | "
+      f"{c['pieces_mean']} pieces mean, {c['fallbacks']} fallbacks |",
+      "",
+      "CoACD seconds per object by category: "
+      + ", ".join(f"{k} {v}" for k, v in c["per_category_mean_s"].items()) + ".",
+      "",
+      f"CoACD settings: {json.dumps(c['settings'])}. Estimated time for 1,000 objects with "
+      f"CoACD on one core: {round(c['seconds_per_object_mean'] * 1000 / 60, 1)} min "
+      "(results are cached by mesh hash, so re-runs skip it).",
+      "",
+  ]
+  return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+  parser.add_argument("--n", type=int, default=1000, help="objects for the geometry and "
+                      "dataset timings")
+  parser.add_argument("--coacd-per-category", type=int, default=2,
+                      help="instances per category for the CoACD timing")
+  parser.add_argument("--workers", type=int, default=1, help="processes for make_dataset")
+  parser.add_argument("--quick", action="store_true", help="n=150, 1 CoACD per category")
+  parser.add_argument("--out", default="docs", help="docs folder (results/, benchmarks/)")
+  args = parser.parse_args(argv)
+  if args.quick:
+    args.n, args.coacd_per_category = 150, 1
+  from second_grasp_jax import io
+  command = " ".join(["python -m second_grasp_jax.objects.bench", *(argv or [])])
+  res = dict(command=command, hardware=_hardware())
+  res["geometry"] = bench_geometry(args.n)
+  print("geometry:", json.dumps(res["geometry"]), flush=True)
+  res["dataset"] = bench_dataset(args.n, args.workers)
+  print("dataset:", json.dumps(res["dataset"]), flush=True)
+  res["coacd"] = bench_coacd(args.coacd_per_category)
+  print("coacd:", json.dumps(res["coacd"]), flush=True)
+  out = pathlib.Path(args.out)
+  io.write_json(out / "results" / "objects.json", res)
+  io.write_text(out / "benchmarks" / "objects.md", _markdown(res))
+  print(_markdown(res))
+  return 0
+
+
+if __name__ == "__main__":
+  import sys
+  raise SystemExit(main(sys.argv[1:]))

@@ -1,0 +1,423 @@
+"""Offline part proposals from geometry alone (never from ground-truth labels).
+
+The mesh is cut into at most `max_parts` candidate parts by three cues:
+
+1. Principal-axis slicing: the surface is sampled and sliced along each of its
+   three principal axes; per slice the cross-section is summarised by its width
+   and its two principal extents. Where that profile jumps (a bottle's shoulder,
+   a hammer's head, a knife's blade) the object is cut; the axis whose cuts are
+   strongest wins.
+2. Protrusions: on the main round segment, faces that stand out radially far
+   beyond the slice's median radius and form a connected patch (a mug's handle,
+   a kettle's spout, a pan's handle seen along its axis) become their own part.
+3. End caps: an object that is still one part is split into its side and the
+   flat caps at its ends (a can's top and bottom).
+
+Parts are named by shape and position (body, handle, head, neck, cap, stem, base,
+lid, blade, shaft, tip, spout, top, bottom). Per-view boxes come from projecting
+each part's faces into the rendered views through `face_index` (which face every
+pixel sees), so a box covers only the visible pixels of that part.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+import trimesh
+
+from second_grasp_jax import config as config_lib
+from second_grasp_jax.contact import camera, proposals, segment
+
+
+def _pca(points: np.ndarray, weights: np.ndarray):
+  mean = (points * weights[:, None]).sum(0) / weights.sum()
+  centred = points - mean
+  cov = (centred * weights[:, None]).T @ centred / weights.sum()
+  evals, evecs = np.linalg.eigh(cov)
+  return mean, evecs[:, ::-1].T, evals[::-1]  # rows: major -> minor
+
+
+def _extents(q: np.ndarray) -> np.ndarray:
+  """Robust (5-95 %) extents (2,) of 2D points along the two fixed axes."""
+  lo, hi = np.quantile(q, [0.05, 0.95], axis=0)
+  return hi - lo
+
+
+def _profile(t, q, bins):
+  """Per-slice log extents (S, 2) (larger first) and sample counts (S,)."""
+  n = len(bins) - 1
+  idx = np.clip(np.digitize(t, bins) - 1, 0, n - 1)
+  feats = np.full((n, 2), np.nan)
+  counts = np.bincount(idx, minlength=n)
+  for s in range(n):
+    sel = idx == s
+    if sel.sum() < 8:
+      continue
+    ext = np.sort(_extents(q[sel]))[::-1]
+    feats[s] = np.log(ext + 1e-5)
+  return feats, counts, idx
+
+
+def _cuts_along(t, q, cfg, n_samples, max_parts=None, min_slices=2):
+  """Greedy profile cuts along one axis -> (cut bin indices, strengths, idx)."""
+  bins = np.linspace(t.min() - 1e-9, t.max() + 1e-9, cfg.slices + 1)
+  feats, counts, idx = _profile(t, q, bins)
+  # Fill empty slices with the previous profile (gaps inside one part).
+  for s in range(1, len(feats)):
+    if np.isnan(feats[s, 0]):
+      feats[s] = feats[s - 1]
+  for s in range(len(feats) - 2, -1, -1):
+    if np.isnan(feats[s, 0]):
+      feats[s] = feats[s + 1]
+  if np.isnan(feats).any():
+    return [], [], idx
+  # Jump between slices s and s + 1: the larger change of the two extents (a
+  # blade is as wide as its handle but far thinner), comparing the mean of two
+  # slices on each side, so noise averages out and a cut that falls mid-slice
+  # is not split in two.
+  S = len(feats)
+  jumps = np.zeros(S - 1)
+  for s in range(S - 1):
+    a = feats[max(s - 1, 0):s + 1].mean(0)
+    b = feats[s + 1:min(s + 3, S)].mean(0)
+    jumps[s] = np.max(np.abs(b - a))
+  # Noise-adaptive threshold: a cut must stand well above the profile's jitter.
+  threshold = max(np.log1p(cfg.jump_ratio), 4.0 * float(np.median(jumps)))
+  min_count = cfg.min_part_fraction * n_samples
+  chosen, strengths = [], []
+  for s in np.argsort(-jumps):
+    if jumps[s] < threshold or len(chosen) + 1 >= (max_parts or cfg.max_parts):
+      break
+    if any(abs(s - c) < 2 for c in chosen):
+      continue
+    edges = sorted(chosen + [s])
+    bounds = [0] + [e + 1 for e in edges] + [S]
+    sizes = [counts[bounds[k]:bounds[k + 1]].sum() for k in range(len(bounds) - 1)]
+    if min(sizes) < min_count or min(np.diff(bounds)) < min_slices:
+      continue
+    chosen.append(int(s))
+    strengths.append(float(jumps[s]))
+  order = np.argsort(chosen)
+  return [chosen[k] for k in order], [strengths[k] for k in order], idx
+
+
+def _face_adjacency_components(mesh: trimesh.Trimesh, faces: np.ndarray):
+  """Connected components (lists of face ids) of a face subset."""
+  import scipy.sparse as sp
+  import scipy.sparse.csgraph as csgraph
+  if faces.size == 0:
+    return []
+  local = -np.ones(len(mesh.faces), np.int64)
+  local[faces] = np.arange(len(faces))
+  adj = mesh.face_adjacency
+  keep = (local[adj[:, 0]] >= 0) & (local[adj[:, 1]] >= 0)
+  a = local[adj[keep]]
+  g = sp.coo_matrix((np.ones(len(a)), (a[:, 0], a[:, 1])),
+                    shape=(len(faces), len(faces)))
+  n, labels = csgraph.connected_components(g, directed=False)
+  return [faces[labels == k] for k in range(n)]
+
+
+def _circle_fit(q: np.ndarray, iters: int = 4) -> tuple[np.ndarray, float]:
+  """Trimmed algebraic (Kasa) circle fit of 2D points: (centre (2,), radius).
+
+  Points far off the current circle (a handle beside a body) are dropped and the
+  fit repeated, so the centre follows the majority, round part.
+  """
+  keep = np.ones(len(q), bool)
+  centre, radius = np.median(q, 0), 0.0
+  for _ in range(iters):
+    x, y = q[keep, 0], q[keep, 1]
+    A = np.stack([x, y, np.ones_like(x)], 1)
+    sol, *_ = np.linalg.lstsq(A, x * x + y * y, rcond=None)
+    centre = sol[:2] / 2
+    radius = float(np.sqrt(max(sol[2] + centre @ centre, 0.0)))
+    r = np.linalg.norm(q - centre, axis=1)
+    new_keep = np.abs(r - radius) < 0.2 * max(radius, 1e-9)
+    if new_keep.sum() < 8:
+      break
+    keep = new_keep
+  return centre, radius
+
+
+def _protrusions(mesh, points, normals, centroids, areas, cfg):
+  """Connected patches standing out from an upright round body.
+
+  Per horizontal slice, the body's centre and radius are the medians of the
+  surface samples; faces beyond 1.3 x that radius are candidates. A patch counts
+  when it is large enough, sits on one side of the body, and its slices have
+  about the body's typical radius (so a hammer's head, which is the whole of its
+  slices, is not a protrusion of its handle).
+
+  Returns:
+    [(face ids, strength)], largest first.
+  """
+  z = points[:, 2]
+  n = cfg.slices
+  bins = np.linspace(z.min() - 1e-9, z.max() + 1e-9, n + 1)
+  bin_pts = np.clip(np.digitize(z, bins) - 1, 0, n - 1)
+  centres = np.zeros((n, 2))
+  med_r = np.zeros(n)
+  flat = []
+  side = np.abs(normals[:, 2]) < 0.7  # side walls: flat caps would bias radii
+  for s in range(n):
+    sel = (bin_pts == s) & side
+    if sel.sum() >= 12:
+      centres[s], _ = _circle_fit(points[sel, :2])
+      med_r[s] = np.median(np.linalg.norm(points[sel, :2] - centres[s], axis=1))
+      ext = np.sort(_extents(points[sel, :2]))
+      flat.append(ext[0] / max(ext[1], 1e-9))
+  if not flat or (med_r > 0).sum() < 3:
+    return []
+  body_r = float(np.median(med_r[med_r > 0]))
+  bin_face = np.clip(np.digitize(centroids[:, 2], bins) - 1, 0, n - 1)
+  d = centroids[:, :2] - centres[bin_face]
+  r_face = np.linalg.norm(d, axis=1)
+  is_body = (med_r > 0.6 * body_r) & (med_r < 1.6 * body_r)
+  body_centre = np.median(centres[is_body], 0) if is_body.any() else np.zeros(2)
+  # Slices beyond the body (a pan handle rising past the rim) count entirely
+  # when they sit off the body's axis; on-axis ones (a hammer's head) do not.
+  off_axis = (~is_body & (med_r > 0)
+              & (np.linalg.norm(centres - body_centre, axis=1) > body_r))
+  body_slice = is_body[bin_face]
+  out = np.flatnonzero((body_slice & (r_face > 1.15 * med_r[bin_face] + 0.05 * body_r))
+                       | off_axis[bin_face])
+  d = np.where(body_slice[:, None], d, centroids[:, :2] - body_centre)
+  r_face = np.linalg.norm(d, axis=1)
+  total = areas.sum()
+  found = []
+  for c in _face_adjacency_components(mesh, out):
+    a = areas[c]
+    if a.sum() < cfg.min_part_fraction * total:
+      continue
+    unit = d[c] / np.maximum(r_face[c], 1e-12)[:, None]
+    one_sided = np.linalg.norm((unit * a[:, None]).sum(0)) / a.sum()
+    if one_sided < 0.5:
+      continue
+    reach = float(np.max(r_face[c]) / body_r)
+    found.append((c, float(np.log(max(reach, 1.0)) + 0.3)))
+  found.sort(key=lambda x: -areas[x[0]].sum())
+  return found
+
+
+def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
+                 ) -> tuple[np.ndarray, list[dict]]:
+  """Cuts a mesh into candidate parts from its geometry.
+
+  Args:
+    mesh: the object (object frame, z up).
+    cfg: the `geometric` section of `proposals.default_config()`.
+
+  Returns:
+    face_segment: (F,) int32 part index per face.
+    parts: per part a dict with `name`, `kind` ("slice" | "protrusion" |
+      "cap"), `area_fraction`, `strength` (how clear its boundary is, >= 0).
+  """
+  cfg = cfg or proposals.default_config().geometric
+  areas = np.asarray(mesh.area_faces, np.float64)
+  total = areas.sum()
+  if not total > 0:
+    raise ValueError("mesh has zero surface area")
+  n_samples = 6000
+  rng = np.random.default_rng(cfg.seed)
+  face_ids = rng.choice(len(areas), size=n_samples, p=areas / total)
+  bary = rng.random((n_samples, 2))
+  flip = bary.sum(1) > 1
+  bary[flip] = 1 - bary[flip]
+  tri = np.asarray(mesh.triangles)[face_ids]
+  points = (tri[:, 0] + bary[:, :1] * (tri[:, 1] - tri[:, 0])
+            + bary[:, 1:] * (tri[:, 2] - tri[:, 0]))
+  centroids = np.asarray(mesh.triangles_center)
+
+  # 1. Protrusions from an upright round body (handles, spouts), found first so
+  # they do not disturb the slicing profile.
+  normals = np.asarray(mesh.face_normals)[face_ids]
+  protrusions = _protrusions(mesh, points, normals, centroids, areas, cfg)
+  in_protrusion = np.zeros(len(areas), bool)
+  for c, _ in protrusions:
+    in_protrusion[c] = True
+  rest = ~in_protrusion[face_ids]
+  if rest.sum() < 0.2 * n_samples:
+    protrusions, rest = [], np.ones(n_samples, bool)
+    in_protrusion[:] = False
+  pts = points[rest]
+  mean, axes, _ = _pca(pts, np.ones(len(pts)))
+  protrusions = protrusions[:max(cfg.max_parts - 1, 0)]  # they go first
+  slice_parts = max(cfg.max_parts - len(protrusions), 1)
+
+  # 2. Slice the rest along the axis with the clearest cuts; the vertical axis
+  # wins whenever it has a strong cut (objects stand in their natural pose).
+  candidates = []
+  for a in range(3):
+    axis = axes[a]
+    if abs(axis[2]) > 0.5 and axis[2] < 0:
+      axis = -axis  # vertical axes point up, so "top" means top
+    others = np.stack([axes[(a + 1) % 3], axes[(a + 2) % 3]])
+    t = (pts - mean) @ axis
+    q = (pts - mean) @ others.T
+    # Across a round body the chords shrink fast at both ends: demand longer
+    # parts from horizontal axes so those ends are not taken for parts.
+    min_slices = 2 if abs(axis[2]) > 0.8 else 3
+    cuts, strengths, _ = _cuts_along(t, q, cfg, len(pts), slice_parts, min_slices)
+    candidates.append((sum(strengths), max(strengths, default=0.0), axis, others,
+                       t, cuts, strengths))
+  vertical = [c for c in candidates if abs(c[2][2]) > 0.8 and c[1] >= np.log(1.4)]
+  best = vertical[0] if vertical else max(candidates, key=lambda c: c[0])
+  _, _, axis, others, t, cuts, strengths = best
+  bins = np.linspace(t.min() - 1e-9, t.max() + 1e-9, cfg.slices + 1)
+  bounds = [0] + [c + 1 for c in cuts] + [cfg.slices]
+
+  t_face = (centroids - mean) @ axis
+  bin_face = np.clip(np.digitize(t_face, bins) - 1, 0, cfg.slices - 1)
+  face_segment = np.zeros(len(areas), np.int32)
+  for k in range(len(bounds) - 1):
+    face_segment[(bin_face >= bounds[k]) & (bin_face < bounds[k + 1])] = k
+  parts = []
+  for k in range(len(bounds) - 1):
+    edge_strengths = ([strengths[k - 1]] if k > 0 else []) + (
+        [strengths[k]] if k < len(strengths) else [])
+    parts.append({"kind": "slice", "strength": max(edge_strengths, default=0.0),
+                  "bins": (bounds[k], bounds[k + 1])})
+
+  # Slice features of each part (for naming).
+  bin_pts = np.clip(np.digitize(t, bins) - 1, 0, cfg.slices - 1)
+  q_pts = (pts - mean) @ others.T
+  slice_len = (bins[-1] - bins[0]) / cfg.slices
+  for k, part in enumerate(parts):
+    lo, hi = part["bins"]
+    per_slice = [np.sort(_extents(q_pts[bin_pts == s]))[::-1]
+                 for s in range(lo, hi) if (bin_pts == s).sum() >= 8]
+    ext = np.median(per_slice, 0) if per_slice else np.ones(2) * 1e-6
+    part.update(width=float(ext[0]), length=(hi - lo) * slice_len,
+                flatness=float(ext[1] / max(ext[0], 1e-9)))
+  slice_area = [areas[(face_segment == k) & ~in_protrusion].sum()
+                for k in range(len(parts))]
+  main = int(np.argmax(slice_area))
+  for c, strength in protrusions:
+    face_segment[c] = len(parts)
+    parts.append({"kind": "protrusion", "strength": strength})
+
+  # 3. One part only: split off flat end caps.
+  if len(parts) == 1:
+    normals = np.asarray(mesh.face_normals) @ axis
+    span = t.max() - t.min()
+    top = (normals > 0.9) & (t_face > t.max() - 0.1 * span)
+    bottom = (normals < -0.9) & (t_face < t.min() + 0.1 * span)
+    for name, sel in (("top", top), ("bottom", bottom)):
+      if areas[sel].sum() >= cfg.min_part_fraction * total:
+        face_segment[sel] = len(parts)
+        parts.append({"kind": "cap", "strength": 0.3, "end": name})
+
+  for k, part in enumerate(parts):
+    part["area_fraction"] = float(areas[face_segment == k].sum() / total)
+  vertical = abs(axis[2]) > 0.5
+  _name_parts(parts, main, vertical)
+  for part in parts:
+    part.pop("bins", None)
+  return face_segment, parts
+
+
+def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
+  """Names parts in place by shape and position along the slicing axis."""
+  slices = [k for k, p in enumerate(parts) if p["kind"] == "slice"]
+  n = len(slices)
+  body = parts[main]
+  body_elongated = body.get("length", 0) > 2.5 * max(body.get("width", 1), 1e-9)
+  wider = [k for k in slices if parts[k]["width"] > 1.3 * body["width"]]
+  for pos, k in enumerate(slices):
+    p = parts[k]
+    at_end = pos in (0, n - 1)
+    top = pos == n - 1
+    if k == main:
+      p["name"] = "handle" if body_elongated and (wider or n > 1) else "body"
+      continue
+    if p["flatness"] < 0.2 and p["width"] > 0.5 * body["width"]:
+      p["name"] = "blade"
+    elif p["width"] > 1.3 * body["width"]:
+      p["name"] = "head" if body_elongated else (
+          "lid" if top and vertical else "base" if pos == 0 and vertical else "rim")
+    elif p["width"] < 0.77 * body["width"]:
+      between = 0 < pos < n - 1
+      if between:
+        below = parts[slices[pos - 1]]
+        p["name"] = "stem" if below["width"] > 2 * p["width"] and pos - 1 == 0 \
+            and below["length"] < 0.5 * body["length"] else "neck"
+      elif p["length"] > 2.5 * max(p["width"], 1e-9):
+        p["name"] = "shaft" if body_elongated else "handle"
+      else:
+        p["name"] = "cap" if top else "tip" if body_elongated else "base"
+      if at_end and pos > 0 and parts[slices[pos - 1]]["width"] < 0.77 * body["width"]:
+        p["name"] = "tip" if body_elongated else "cap"
+    else:
+      p["name"] = ("lid" if top and vertical else "base" if pos == 0 and vertical
+                   else "end")
+  protrusions = [p for p in parts if p["kind"] == "protrusion"]
+  for j, p in enumerate(protrusions):
+    p["name"] = ("handle", "spout", "nozzle")[min(j, 2)]
+  for p in parts:
+    if p["kind"] == "cap":
+      p["name"] = p["end"]
+  used: dict[str, int] = {}
+  for p in parts:  # unique names: "handle", "handle 2"
+    used[p["name"]] = used.get(p["name"], 0) + 1
+    if used[p["name"]] > 1:
+      p["name"] = f"{p['name']} {used[p['name']]}"
+
+
+_DESCRIPTIONS = {
+    "slice": "a section of the object along its main axis",
+    "protrusion": "a part sticking out from the side of the main body",
+    "cap": "the flat end of the object",
+}
+
+
+def proposals_from_segments(face_segment: np.ndarray, parts: list[dict],
+                            views: Mapping[str, np.ndarray], min_pixels: int = 12
+                            ) -> dict:
+  """Proposal dict (schema of `proposals.py`) from a face segmentation.
+
+  Boxes are the tight boxes of the pixels whose visible face belongs to the part
+  (`views["face_index"]`); views with fewer than `min_pixels` such pixels are not
+  visible for that part.
+  """
+  face_index = np.asarray(views["face_index"])
+  pixel_part = np.where(face_index >= 0,
+                        face_segment[np.maximum(face_index, 0)], -1)
+  intents = []
+  for k, part in enumerate(parts):
+    boxes, visibility = {}, {}
+    for i, view in enumerate(camera.VIEW_NAMES):
+      sel = pixel_part[i] == k
+      box = segment.box_of_mask(sel) if sel.sum() >= min_pixels else None
+      visibility[view] = box is not None
+      if box is not None:
+        boxes[view] = box
+    confidence = float(np.clip(0.35 + 0.5 * np.tanh(part["strength"] / 0.6)
+                               + 0.15 * min(part["area_fraction"] / 0.3, 1.0), 0, 1))
+    intents.append({"part": part["name"],
+                    "description": f"{part['name']}: {_DESCRIPTIONS[part['kind']]}",
+                    "confidence": confidence, "visibility": visibility,
+                    "boxes": boxes})
+  return {"intents": intents}
+
+
+class GeometricProposer(proposals.Proposer):
+  """The default, offline proposer: `segment_mesh` + projected boxes."""
+
+  name = "geometric"
+
+  def __init__(self, cfg: config_lib.ConfigDict | None = None):
+    super().__init__(cfg)
+    self.last_face_segment: np.ndarray | None = None  # for evaluation/pictures
+
+  def propose_raw(self, object_id: str, views: Mapping[str, np.ndarray],
+                  mesh: Any = None) -> dict:
+    if mesh is None:
+      raise ValueError(f"geometric proposer needs the mesh of {object_id!r}")
+    face_segment, parts = segment_mesh(mesh, self.cfg.geometric)
+    if np.max(views["face_index"]) >= len(face_segment):
+      raise ValueError(f"views of {object_id!r} were rendered from another mesh "
+                       "(face_index out of range)")
+    self.last_face_segment = face_segment
+    return proposals_from_segments(face_segment, parts, views)

@@ -1,0 +1,160 @@
+"""Geometric proposer, GrabCut / box / SAM2 (fake predictor) masks, and
+`propose_and_segment` end to end on a toy mug."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from second_grasp_jax import config as config_lib
+from second_grasp_jax.contact import proposals, proposer_geometric, render, segment
+
+SIZE = 96
+
+
+def toy_mug():
+  """An upright cylinder body with a box handle on +x (0 = body, 1 = handle)."""
+  body = trimesh.creation.cylinder(radius=0.035, height=0.10, sections=32)
+  handle = trimesh.creation.box((0.03, 0.012, 0.06))
+  handle.apply_translation((0.05, 0.0, 0.0))
+  mesh = trimesh.util.concatenate([body, handle])
+  mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+  sub, idx = mesh.subdivide_to_size(0.01, return_index=True)
+  labels = np.r_[np.zeros(len(body.faces)), np.ones(len(handle.faces))][idx]
+  return sub, labels.astype(np.int32)
+
+
+def toy_hammer():
+  """A vertical handle with a wide head on top (0 = handle, 1 = head)."""
+  handle = trimesh.creation.box((0.025, 0.02, 0.25))
+  head = trimesh.creation.box((0.11, 0.03, 0.03))
+  head.apply_translation((0.0, 0.0, 0.14))
+  mesh = trimesh.util.concatenate([handle, head])
+  sub, idx = mesh.subdivide_to_size(0.01, return_index=True)
+  labels = np.r_[np.zeros(len(handle.faces)), np.ones(len(head.faces))][idx]
+  return sub, labels.astype(np.int32)
+
+
+@pytest.fixture(scope="module")
+def cfg():
+  return proposals.default_config()
+
+
+@pytest.fixture(scope="module")
+def mug():
+  mesh, labels = toy_mug()
+  rcfg = config_lib.apply_overrides(render.default_config(),
+                                    {"width": SIZE, "height": SIZE})
+  return mesh, labels, render.render_views(mesh, labels, rcfg)
+
+
+def _best_iou(mesh, labels, seg, part):
+  a = mesh.area_faces
+  gt = labels == part
+  return max(a[gt & (seg == k)].sum() / a[gt | (seg == k)].sum()
+             for k in range(seg.max() + 1))
+
+
+@pytest.mark.parametrize("make", [toy_mug, toy_hammer])
+def test_segments_match_ground_truth_parts(cfg, make):
+  mesh, labels = make()
+  seg, parts = proposer_geometric.segment_mesh(mesh, cfg.geometric)
+  assert seg.shape == (len(mesh.faces),) and 2 <= len(parts) <= 4
+  assert {p["name"] for p in parts}.issuperset(
+      {"handle"} if make is toy_mug else {"handle", "head"})
+  for part in (0, 1):
+    assert _best_iou(mesh, labels, seg, part) > 0.6
+  # Deterministic for a seed.
+  seg2, _ = proposer_geometric.segment_mesh(mesh, cfg.geometric)
+  np.testing.assert_array_equal(seg, seg2)
+
+
+def test_proposer_never_reads_ground_truth(cfg, mug):
+  mesh, _, views = mug
+  prop = proposer_geometric.GeometricProposer(cfg)
+  out = prop.propose("mug", views, mesh)
+  scrambled = dict(views, part_id=np.random.default_rng(0).integers(
+      -1, 5, views["part_id"].shape).astype(np.int32))
+  assert prop.propose("mug", scrambled, mesh)["intents"] == out["intents"]
+  assert 2 <= len(out["intents"]) <= 4
+  handle = next(i for i in out["intents"] if i["part"] == "handle")
+  # The handle (on +x) is seen from the right and hidden from the left.
+  assert handle["visibility"]["right"] and not handle["visibility"]["left"]
+  x0, y0, x1, y1 = handle["boxes"]["right"]
+  assert views["part_id"][3][int(y0):int(y1), int(x0):int(x1)].__eq__(1).mean() > 0.3
+  with pytest.raises(ValueError, match="mesh"):
+    prop.propose("mug", views, None)
+
+
+def test_grabcut_masks_inside_box_and_silhouette(cfg, mug):
+  mesh, _, views = mug
+  intents, masks, conf = proposals.propose_and_segment(mesh, views, cfg,
+                                                       object_id="mug")
+  K = len(intents)
+  assert masks.shape == (K, 4, SIZE, SIZE) and masks.dtype == bool
+  assert conf.shape == (K, 4) and np.all((conf >= 0) & (conf <= 1))
+  sil = views["depth"] > 0
+  assert not (masks & ~sil[None]).any()
+  boxes = proposals.boxes_array(intents)
+  for k in range(K):
+    for i in range(4):
+      if np.isnan(boxes[k, i, 0]):
+        assert not masks[k, i].any() and conf[k, i] == 0
+      else:
+        inside = segment.box_mask(boxes[k, i], SIZE, SIZE)
+        assert masks[k, i].any() and not (masks[k, i] & ~inside).any()
+
+
+def test_grabcut_falls_back_on_degenerate_boxes(mug):
+  _, _, views = mug
+  seg = segment.GrabCutSegmenter(iters=2)
+  sil = views["depth"][0] > 0
+  v, u = np.nonzero(sil)
+  tiny = [u[0], v[0], u[0] + 2, v[0] + 2]
+  m = seg.segment(views["rgb"][0], tiny, sil)
+  np.testing.assert_array_equal(m, segment.box_mask(tiny, SIZE, SIZE) & sil)
+  whole = [0, 0, SIZE, SIZE]  # no certain background: falls back or segments
+  m = seg.segment(views["rgb"][0], whole, sil)
+  assert m.any() and not (m & ~sil).any()
+
+
+def test_box_mask_and_box_of_mask_are_inverse():
+  m = np.zeros((10, 12), bool)
+  m[2:5, 3:9] = True
+  box = segment.box_of_mask(m)
+  assert box == [3, 2, 9, 5]
+  np.testing.assert_array_equal(segment.box_mask(box, 10, 12), m)
+  assert segment.box_of_mask(np.zeros((3, 3), bool)) is None
+
+
+class FakeSam2Predictor:
+  """Stands in for SAM2ImagePredictor: the box's left half as the mask."""
+
+  def __init__(self):
+    self.images = 0
+
+  def set_image(self, image):
+    assert image.ndim == 3 and image.shape[2] == 3
+    self.images += 1
+    self.shape = image.shape[:2]
+
+  def predict(self, box=None, multimask_output=False):
+    x0, y0, x1, y1 = box
+    m = np.zeros((1,) + self.shape, np.float32)
+    m[0, int(y0):int(y1), int(x0):int((x0 + x1) / 2)] = 1.0
+    return m, np.array([0.9]), None
+
+
+def test_sam2_backend_with_a_fake_predictor(mug):
+  _, _, views = mug
+  fake = FakeSam2Predictor()
+  seg = segment.make_segmenter(config_lib.locked({"backend": "sam2"}), predictor=fake)
+  intents = [{"part": "body", "boxes": {"front": [20, 10, 80, 90],
+                                        "right": [20, 10, 80, 90]}}]
+  masks = seg.segment_intents(views, intents)
+  sil = views["depth"] > 0
+  assert fake.images == 2
+  assert masks[0, 0].any() and not masks[0, 0][:, 50:].any()
+  assert not (masks & ~sil[None]).any() and not masks[0, 1 + 1].any()
+  with pytest.raises(ValueError, match="sam2"):
+    segment.make_segmenter(config_lib.locked({"backend": "sam2", "sam2_checkpoint": "",
+                                              "sam2_config": ""}))

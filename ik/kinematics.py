@@ -1,0 +1,223 @@
+"""Hand forward kinematics and point Jacobians on MJX (impl="jax").
+
+A `HandKinematics` holds an MJX model of one hand (from `second_grasp_jax.hands`)
+and a static table of points rigidly attached to bodies: the fingertip pad sites,
+the palm site, and optionally surface samples of the collision geoms (for the
+coverage metric and the keep-out term). Traced code only indexes these arrays.
+
+Positions come from `mjx.kinematics`; the Jacobian of a point p on body b is the
+MJX/MuJoCo one (`mj_jac`): column j is `xaxis_j x (p - xanchor_j)` for a hinge and
+`xaxis_j` for a slide, for every joint j on b's kinematic chain, else 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from second_grasp_jax.hands import HandSpec
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class HandKinematics:
+  """Static description of a hand for IK (build with `make_kinematics`).
+
+  Attributes:
+    spec: the HandSpec.
+    model: the compiled mujoco.MjModel of the hand alone.
+    mx: its MJX model (impl="jax").
+    point_body: (P,) int32 body of each tracked point.
+    point_local: (P, 3) float32 position of each point in its body frame.
+    chain: (P, nq) float32, 1 where joint j moves point p.
+    is_hinge: (nq,) bool.
+    tip_slice, palm_index: rows of fingertips (F) and of the palm site in the
+      point table; surface samples follow (`surface_slice`).
+    lower, upper: (nq,) joint limits.
+  """
+  spec: HandSpec
+  model: mujoco.MjModel
+  mx: mjx.Model
+  point_body: np.ndarray
+  point_local: np.ndarray
+  chain: np.ndarray
+  is_hinge: np.ndarray
+  tip_slice: slice
+  palm_index: int
+  surface_slice: slice
+  lower: np.ndarray
+  upper: np.ndarray
+
+  @property
+  def nq(self) -> int:
+    return self.model.nq
+
+  @property
+  def n_fingers(self) -> int:
+    return self.spec.n_fingers
+
+
+def _chain_mask(m: mujoco.MjModel, bodies: np.ndarray) -> np.ndarray:
+  """(P, njnt) 1 where joint j is on the path from the world to body b."""
+  mask = np.zeros((len(bodies), m.njnt), np.float32)
+  for p, b in enumerate(bodies):
+    while b > 0:
+      for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+        mask[p, j] = 1.0
+      b = m.body_parentid[b]
+  return mask
+
+
+def sample_geom_surface(m: mujoco.MjModel, n_points: int,
+                        seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+  """Area-uniform samples on the hand's collision primitives, in body frames.
+
+  Supports spheres, capsules and boxes (the only hand geom types).
+
+  Returns:
+    body: (n_points,) int32 body ids; local: (n_points, 3) float32 positions.
+  """
+  rng = np.random.default_rng(seed)
+  areas, geoms = [], []
+  for g in range(m.ngeom):
+    t, s = m.geom_type[g], m.geom_size[g]
+    if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+      a = 4 * np.pi * s[0] ** 2
+    elif t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+      a = 4 * np.pi * s[0] ** 2 + 2 * np.pi * s[0] * 2 * s[1]
+    elif t == mujoco.mjtGeom.mjGEOM_BOX:
+      a = 8 * (s[0] * s[1] + s[1] * s[2] + s[0] * s[2])
+    else:
+      raise ValueError(f"hand geom {g} has unsupported type {t} for sampling")
+    areas.append(a)
+    geoms.append(g)
+  areas = np.asarray(areas)
+  pick = rng.choice(len(geoms), size=n_points, p=areas / areas.sum())
+  body = np.zeros(n_points, np.int32)
+  local = np.zeros((n_points, 3))
+  for i, k in enumerate(pick):
+    g = geoms[k]
+    t, s = m.geom_type[g], m.geom_size[g]
+    if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+      v = rng.normal(size=3)
+      p = s[0] * v / np.linalg.norm(v)
+    elif t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+      r, h = s[0], s[1]
+      if rng.uniform() < (4 * np.pi * r * r) / (4 * np.pi * r * r + 4 * np.pi * r * h):
+        v = rng.normal(size=3)
+        v /= np.linalg.norm(v)
+        p = r * v + np.array([0, 0, h * np.sign(v[2])])
+      else:
+        phi = rng.uniform(0, 2 * np.pi)
+        p = np.array([r * np.cos(phi), r * np.sin(phi), rng.uniform(-h, h)])
+    else:  # box: pick a face by area
+      face_area = np.array([s[1] * s[2], s[0] * s[2], s[0] * s[1]])
+      axis = rng.choice(3, p=face_area / face_area.sum())
+      p = rng.uniform(-s, s)
+      p[axis] = s[axis] * rng.choice([-1.0, 1.0])
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.geom_quat[g])
+    local[i] = m.geom_pos[g] + rot.reshape(3, 3) @ p
+    body[i] = m.geom_bodyid[g]
+  return body, local.astype(np.float32)
+
+
+def make_kinematics(spec: HandSpec, n_surface: int = 0,
+                    seed: int = 0) -> HandKinematics:
+  """Builds the static IK tables of a hand.
+
+  Args:
+    spec: from `hands.load`.
+    n_surface: number of collision-surface samples to track (0 = none).
+    seed: sampling seed (the samples are a fixed part of the table).
+  """
+  m = spec.model()
+  sites = list(spec.fingertip_sites) + [spec.palm_site]
+  site_ids = [m.site(s).id for s in sites]
+  body = [int(m.site_bodyid[s]) for s in site_ids]
+  local = [np.asarray(m.site_pos[s], np.float32) for s in site_ids]
+  body = np.asarray(body, np.int32)
+  local = np.stack(local)
+  if n_surface:
+    sb, sl = sample_geom_surface(m, n_surface, seed)
+    body = np.concatenate([body, sb])
+    local = np.concatenate([local, sl])
+  f = spec.n_fingers
+  chain = _chain_mask(m, body)
+  # qpos index = joint index for hinge/slide-only hands.
+  if not np.array_equal(m.jnt_qposadr, np.arange(m.njnt)):
+    raise ValueError(f"hand {spec.name!r} has joints with more than one qpos")
+  return HandKinematics(
+      spec=spec, model=m, mx=mjx.put_model(m, impl="jax"),
+      point_body=body, point_local=local, chain=chain,
+      is_hinge=np.asarray(m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE),
+      tip_slice=slice(0, f), palm_index=f,
+      surface_slice=slice(f + 1, f + 1 + n_surface),
+      lower=m.jnt_range[:, 0].astype(np.float32),
+      upper=m.jnt_range[:, 1].astype(np.float32))
+
+
+def _data(kin: HandKinematics, h: jax.Array) -> mjx.Data:
+  d = mjx.make_data(kin.mx)
+  return mjx.kinematics(kin.mx, d.replace(qpos=h))
+
+
+def points(kin: HandKinematics, h: jax.Array,
+           rows: np.ndarray | slice | None = None) -> jax.Array:
+  """World positions of tracked points.
+
+  Args:
+    kin: the hand tables.
+    h: (nq,) hand configuration.
+    rows: which points (default all).
+
+  Returns:
+    (P, 3) positions.
+  """
+  d = _data(kin, h)
+  return _points_from(kin, d, rows)
+
+
+def _points_from(kin, d, rows):
+  sel = slice(None) if rows is None else rows
+  b = kin.point_body[sel]
+  loc = jnp.asarray(kin.point_local[sel])
+  return d.xpos[b] + jnp.einsum("pij,pj->pi", d.xmat[b], loc)
+
+
+def points_and_jacobian(kin: HandKinematics, h: jax.Array,
+                        rows: np.ndarray | slice | None = None
+                        ) -> tuple[jax.Array, jax.Array]:
+  """Positions and Jacobians of tracked points.
+
+  Args:
+    kin: the hand tables.
+    h: (nq,) hand configuration.
+    rows: which points (default all).
+
+  Returns:
+    p: (P, 3) positions; jac: (P, 3, nq) with jac[p, :, j] = d p / d h_j.
+  """
+  d = _data(kin, h)
+  p = _points_from(kin, d, rows)
+  sel = slice(None) if rows is None else rows
+  chain = jnp.asarray(kin.chain[sel])                       # (P, nq)
+  axis = d.xaxis                                            # (nq, 3)
+  lever = p[:, None, :] - d.xanchor[None, :, :]             # (P, nq, 3)
+  hinge_col = jnp.cross(jnp.broadcast_to(axis, lever.shape), lever)
+  col = jnp.where(jnp.asarray(kin.is_hinge)[None, :, None], hinge_col,
+                  jnp.broadcast_to(axis, lever.shape))
+  jac = (col * chain[:, :, None]).transpose(0, 2, 1)        # (P, 3, nq)
+  return p, jac
+
+
+@functools.lru_cache(maxsize=None)
+def load_kinematics(hand: str, n_surface: int = 0, seed: int = 0) -> HandKinematics:
+  """Cached `make_kinematics(hands.load(hand), ...)`."""
+  from second_grasp_jax import hands
+  return make_kinematics(hands.load(hand), n_surface=n_surface, seed=seed)

@@ -1,0 +1,184 @@
+"""Damped least-squares IK from contact maps to pseudo hand poses (batched, jitted).
+
+For one contact map with finger regions R_f (`assign.py`) and h0 (`init.py`) we
+minimise  sum_f min_{y in R_f} || xi_f(h) - y ||^2  (the paper's Eq. ik_objective)
+by the appendix's alternating procedure, `iterations` times (12 by default):
+  1. y_f* = argmin_{y in R_f} || xi_f(h) - y ||   (nearest target, re-chosen at
+     every iteration), e = [xi_f(h) - y_f*]_f  (3F,);
+  2. J = d e / d h (3F, nq), fingertip pad Jacobians from MJX kinematics
+     (`kinematics.py`, the same columns as MuJoCo's mj_jac);
+  3. dh = -W J^T (J W J^T + lambda^2 I)^-1 e, h <- clip(h + eta dh, lower, upper):
+     joint limits are enforced by clipping after every step (so they are never
+     violated). W = diag(wrist_weight x6, 1 x n_joints) (W = I: the plain DLS step).
+Fingers whose region is empty contribute zero rows (zero residual, zero step).
+
+Optional keep-out term (`keepout_weight > 0`): the palm site (and any surface
+sample rows given) must stay `keepout_margin` outside the object, judged against
+the local tangent plane of the nearest contact point: g = (s - y) . n_y; when
+g < margin (and the point is within `keepout_radius` of y, where the tangent plane
+is a fair local model) a row w (g - margin) with Jacobian w n_y^T J_s joins e.
+
+Everything has fixed shapes and runs under `jax.jit` + `jax.vmap` over (object,
+intent) rows; `lax.scan` carries h through the iterations.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from second_grasp_jax.ik import assign as assign_lib
+from second_grasp_jax.ik import init as init_lib
+from second_grasp_jax.ik import kinematics as kin_lib
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverParams:
+  """Static solver settings (hashable, so they can key a jit cache)."""
+  iterations: int = 12
+  damping: float = 0.02        # lambda (m): caps the step near singularities
+  step_size: float = 1.0       # eta
+  wrist_weight: float = 1.0    # W on the 6 wrist DoF (1 = plain DLS)
+  standoff: float = 0.01       # init fingertip clearance (m)
+  keepout_weight: float = 0.0  # 0 = off
+  keepout_margin: float = 0.005
+  keepout_radius: float = 0.05
+  min_spread: float = 1e-3
+
+
+def nearest_targets(tips: jax.Array, points: jax.Array,
+                    masks: jax.Array) -> tuple[jax.Array, jax.Array]:
+  """Nearest point of each finger's region.
+
+  Args:
+    tips: (F, 3) fingertip positions.
+    points: (N, 3) contact points.
+    masks: (F, N) bool regions.
+
+  Returns:
+    y: (F, 3) targets (the fingertip itself when the region is empty);
+    has: (F,) bool, the region is non-empty.
+  """
+  d2 = jnp.sum((tips[:, None, :] - points[None, :, :]) ** 2, axis=-1)
+  d2 = jnp.where(masks, d2, jnp.inf)
+  idx = jnp.argmin(d2, axis=1)
+  has = jnp.any(masks, axis=1)
+  y = jnp.where(has[:, None], points[idx], tips)
+  return y, has
+
+
+def _keepout_rows(p, jac, points, normals, valid, params: SolverParams):
+  """Keep-out residual rows (K,) and their Jacobian (K, nq)."""
+  d2 = jnp.sum((p[:, None, :] - points[None, :, :]) ** 2, axis=-1)
+  d2 = jnp.where(valid[None, :], d2, jnp.inf)
+  idx = jnp.argmin(d2, axis=1)
+  y, n = points[idx], normals[idx]
+  gap = jnp.sum((p - y) * n, axis=-1)
+  near = jnp.sqrt(jnp.min(d2, axis=1)) < params.keepout_radius
+  active = (gap < params.keepout_margin) & near & jnp.any(valid)
+  w = params.keepout_weight
+  rows = jnp.where(active, w * (gap - params.keepout_margin), 0.0)
+  jrows = jnp.where(active[:, None], w * jnp.einsum("kc,kcj->kj", n, jac), 0.0)
+  return rows, jrows
+
+
+def _residual(kin, h, points, masks):
+  tips = kin_lib.points(kin, h, kin.tip_slice)
+  y, has = nearest_targets(tips, points, masks)
+  e = (tips - y) * has[:, None]
+  n = jnp.maximum(jnp.sum(has), 1)
+  return jnp.sqrt(jnp.sum(e ** 2) / n), y
+
+
+def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
+             normals: jax.Array, valid: jax.Array, masks: jax.Array,
+             params: SolverParams) -> tuple[jax.Array, jax.Array, jax.Array]:
+  """One damped least-squares update (module docstring, steps 1-3).
+
+  Args:
+    kin: the hand tables.
+    h: (nq,) current configuration.
+    points, normals: (N, 3) contact map; valid: (N,) bool.
+    masks: (F, N) finger regions.
+    params: solver settings.
+
+  Returns:
+    h_new: (nq,) updated, clipped to the joint limits;
+    residual: () RMS fingertip-to-region distance at h (before the step);
+    targets: (F, 3) the nearest targets used.
+  """
+  rows = np.arange(kin.n_fingers + 1) if params.keepout_weight > 0 else kin.tip_slice
+  p, jac = kin_lib.points_and_jacobian(kin, h, rows)
+  tips, jtips = p[:kin.n_fingers], jac[:kin.n_fingers]
+  y, has = nearest_targets(tips, points, masks)
+  e = ((tips - y) * has[:, None]).reshape(-1)                     # (3F,)
+  jmat = (jtips * has[:, None, None]).reshape(-1, kin.nq)          # (3F, nq)
+  if params.keepout_weight > 0:
+    r, jr = _keepout_rows(p[kin.n_fingers:], jac[kin.n_fingers:], points,
+                          normals, valid, params)
+    e = jnp.concatenate([e, r])
+    jmat = jnp.concatenate([jmat, jr], axis=0)
+  wdiag = jnp.concatenate([jnp.full(6, params.wrist_weight, jnp.float32),
+                           jnp.ones(kin.nq - 6, jnp.float32)])
+  jw = jmat * wdiag[None, :]
+  lhs = jw @ jmat.T + (params.damping ** 2) * jnp.eye(jmat.shape[0])
+  dh = -jw.T @ jnp.linalg.solve(lhs, e)
+  h_new = jnp.clip(h + params.step_size * dh, kin.lower, kin.upper)
+  n = jnp.maximum(jnp.sum(has), 1)
+  residual = jnp.sqrt(jnp.sum(e[:3 * kin.n_fingers] ** 2) / n)
+  return h_new, residual, y
+
+
+def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
+          normals: jax.Array, valid: jax.Array, masks: jax.Array,
+          params: SolverParams = SolverParams()) -> dict:
+  """Runs `params.iterations` DLS steps from h0 for one contact map.
+
+  Returns:
+    dict with h (nq,), residual () at the final h, residual_history
+    (iterations + 1,) (entry i: before step i; last: final), targets (F, 3)
+    (nearest targets at the final h).
+  """
+  def body(h, _):
+    h_new, res, _ = dls_step(kin, h, points, normals, valid, masks, params)
+    return h_new, res
+  h, hist = jax.lax.scan(body, h0, None, length=params.iterations)
+  res, y = _residual(kin, h, points, masks)
+  return {"h": h, "residual": res,
+          "residual_history": jnp.concatenate([hist, res[None]]), "targets": y}
+
+
+def solve_map(kin: kin_lib.HandKinematics, points: jax.Array, normals: jax.Array,
+              valid: jax.Array, params: SolverParams = SolverParams()) -> dict:
+  """Contact map -> pseudo pose: assignment, h0, DLS (one row; vmap for batches).
+
+  Args:
+    kin: the hand tables.
+    points, normals: (N, 3) object frame; valid: (N,) bool.
+    params: solver settings.
+
+  Returns:
+    dict: h (nq,), h0 (nq,), residual (), residual_history (iterations + 1,),
+    targets (F, 3), masks (F, N), status () (assign.OK | EMPTY | SINGLE |
+    COLLINEAR). Never NaN: invalid / non-finite points are masked out.
+  """
+  valid = jnp.asarray(valid, bool) & jnp.all(jnp.isfinite(points), -1) \
+      & jnp.all(jnp.isfinite(normals), -1)
+  points = jnp.where(valid[:, None], points, 0.0)
+  normals = jnp.where(valid[:, None], normals, 0.0)
+  a = assign_lib.assign_fingers(points, normals, valid, kin.n_fingers,
+                                kin.spec.thumb_index, params.min_spread)
+  h0 = init_lib.initial_pose(kin, a, params.standoff)
+  out = solve(kin, h0, points, normals, valid, a.masks, params)
+  out.update(h0=h0, masks=a.masks, status=a.status)
+  return out
+
+
+@functools.lru_cache(maxsize=32)
+def batched_solver(kin: kin_lib.HandKinematics, params: SolverParams):
+  """jit(vmap(solve_map)) over rows: f(points (B, N, 3), normals, valid (B, N))."""
+  return jax.jit(jax.vmap(lambda p, n, v: solve_map(kin, p, n, v, params)))

@@ -45,13 +45,16 @@ def _hardware() -> dict:
 def bench_geometry(n: int) -> dict:
   from second_grasp_jax.objects import categories as cats
   jobs = [(cats.CATEGORIES[i % len(cats.CATEGORIES)], i) for i in range(n)]
-  faces = []
+  faces, failed = [], []
   t0 = time.perf_counter()
   for cat, i in jobs:
-    lm, _ = cats.generate(cat, 1000 + i)
-    faces.append(len(lm.faces))
+    try:
+      lm, _ = cats.generate(cat, 1000 + i)
+      faces.append(len(lm.faces))
+    except Exception as e:  # count it, keep timing the rest
+      failed.append(f"{cat} seed {1000 + i}: {e}")
   dt = time.perf_counter() - t0
-  return dict(n=n, seconds=round(dt, 3), objects_per_s=round(n / dt, 1),
+  return dict(n=n, failed=failed, seconds=round(dt, 3), objects_per_s=round(n / dt, 1),
               faces_mean=round(float(np.mean(faces)), 1), faces_max=int(np.max(faces)))
 
 

@@ -148,6 +148,7 @@ def spray_bottle(rng):
                     (rn, hb + hn), (0, hb + hn)])
   top = hb + hn
   head_l, head_w, head_h = _u(rng, 0.05, 0.07), _u(rng, 0.022, 0.03), _u(rng, 0.025, 0.035)
+  head_l = max(head_l, 2.3 * rn + 0.04)  # the head must reach over the trigger
   head = S.rounded_box([head_l, head_w, head_h], 0.006,
                        [head_l / 2 - rn * 1.3, 0, top + head_h / 2 - 0.004])
   tip = S.cylinder(0.005, 0, 0.012).rotate([0, 90, 0]).translate(

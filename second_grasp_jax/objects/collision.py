@@ -156,7 +156,8 @@ def _cache_key(mesh: trimesh.Trimesh, cfg: ConfigDict) -> str:
   h = hashlib.sha256()
   h.update(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
   h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
-  h.update(json.dumps(cfg.to_dict(), sort_keys=True).encode())
+  settings = {k: v for k, v in cfg.to_dict().items() if k != "cache_dir"}
+  h.update(json.dumps(settings, sort_keys=True).encode())
   return h.hexdigest()[:32]
 
 

@@ -50,6 +50,7 @@ def default_config() -> ConfigDict:
           threshold=0.08, preprocess_mode="off", preprocess_resolution=30,
           resolution=1000, mcts_nodes=10, mcts_iterations=40, mcts_max_depth=2,
           seed=0,
+          cache_dir="",  # CoACD cache; "" = <out>/.cache/coacd (share one across runs)
       ),
       mass=dict(density=500.0, min_mass=0.02, max_mass=1.5),  # kg/m^3, kg
       imports=dict(
@@ -68,6 +69,11 @@ def default_config() -> ConfigDict:
 
 def _cfg(overrides) -> ConfigDict:
   return apply_overrides(default_config(), overrides)
+
+
+def _collision_key(cfg: ConfigDict) -> dict:
+  """The collision settings that change the output (not where the cache lives)."""
+  return {k: v for k, v in cfg.collision.to_dict().items() if k != "cache_dir"}
 
 
 # --------------------------------------------------------------------------- files
@@ -209,8 +215,9 @@ def _write_object(out: pathlib.Path, object_id: str, mesh: trimesh.Trimesh,
   """Writes mesh, labels and collision of one object, then its record.json."""
   obj_dir = out / object_id
   obj_dir.mkdir(parents=True, exist_ok=True)
+  cache_dir = pathlib.Path(cfg.collision.cache_dir or out / ".cache" / "coacd")
   arrays, method = coll.build_collision(mesh, face_part, cfg.collision, cfg.mass,
-                                        cache_dir=out / ".cache" / "coacd", name=object_id)
+                                        cache_dir=cache_dir, name=object_id)
   _write_ply(obj_dir / "mesh.ply", mesh)
   _write_npy(obj_dir / "face_part.npy", np.asarray(face_part, np.int32))
   write_npz_stable(obj_dir / "collision.npz", **arrays)
@@ -323,7 +330,7 @@ def make_dataset(out_dir: str | pathlib.Path, n_per_category: int, seed: int = 0
       obj_seed = instance_seed(seed, category, i)
       split = cats.split_of(category, i, n_per_category, cfg.test_fraction)
       fingerprint = io.tree_fingerprint(GENERATOR_VERSION, category, obj_seed, split,
-                                        cfg.collision.to_dict(), cfg.mass.to_dict())
+                                        _collision_key(cfg), cfg.mass.to_dict())
       rec = _existing_record(out / object_id, fingerprint)
       results[object_id] = rec
       if rec is None:
@@ -409,7 +416,7 @@ def import_meshes(src_dir: str | pathlib.Path, out_dir: str | pathlib.Path,
       obj_scale = float(scale) if scale is not None else _choose_scale(
           seed, object_id, cfg.imports.scales)
       fingerprint = io.tree_fingerprint(GENERATOR_VERSION, src_hash, obj_scale, split,
-                                        cfg.imports.to_dict(), cfg.collision.to_dict(),
+                                        cfg.imports.to_dict(), _collision_key(cfg),
                                         cfg.mass.to_dict())
       rec = _existing_record(out / object_id, fingerprint)
       if rec is None:

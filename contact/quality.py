@@ -34,6 +34,10 @@ STAGES = {"raw": "valid_raw", "semantic": "valid_semantic", "sgcr": "valid"}
 
 def default_config() -> config_lib.ConfigDict:
   return config_lib.locked({
+      # "name": by part name, else by largest overlap; "overlap": always by the
+      # largest overlap (measures localisation even when the proposer's names
+      # are guesses, as the geometric proposer's are).
+      "match": "name",
       "iou_samples": 20000,
       "radius_factor": 2.0,
       "seed": 0,
@@ -41,11 +45,19 @@ def default_config() -> config_lib.ConfigDict:
 
 
 def match_part(intent_part: str, part_names, raw_faces: np.ndarray,
-               face_part: np.ndarray) -> tuple[int, str]:
-  """The ground-truth part of an intent: (part index or -1, "name"|"overlap"|"none")."""
+               face_part: np.ndarray, rule: str = "name") -> tuple[int, str]:
+  """The ground-truth part of an intent: (part index or -1, "name"|"overlap"|"none").
+
+  Args:
+    intent_part: the proposal's part name; part_names: the object's parts;
+    raw_faces: (P,) source faces of the raw points; face_part: (F,) labels;
+    rule: "name" (name first, else overlap) or "overlap".
+  """
+  if rule not in ("name", "overlap"):
+    raise ValueError(f"quality match rule must be 'name' or 'overlap', got {rule!r}")
   names = [str(p).strip().lower() for p in part_names]
   wanted = str(intent_part).strip().lower()
-  if wanted in names:
+  if rule == "name" and wanted in names:
     return names.index(wanted), "name"
   labels = face_part[raw_faces[raw_faces >= 0]]
   labels = labels[labels >= 0]
@@ -134,7 +146,8 @@ def evaluate(objects_dir, maps_dir, cfg: config_lib.ConfigDict | None = None) ->
     face_part, sampling, radius = cache[record.id]
     row = {k: data[k][m] for k in maps.ROW_KEYS}
     raw_faces = row["face"][row["valid_raw"]]
-    part, rule = match_part(meta["part"], record.part_names, raw_faces, face_part)
+    part, rule = match_part(meta["part"], record.part_names, raw_faces, face_part,
+                            cfg.match)
     entry = {"object_id": record.id, "part": meta["part"], "match": rule,
              "gt_part": record.part_names[part] if part >= 0 else None}
     if part >= 0:

@@ -15,14 +15,18 @@ so one call handles one (object, intent) and `jax.vmap` handles a batch:
    outward normal; a fixed number N of them is kept (farthest-point sampling over
    a seeded random candidate set, or seeded random sampling), padding marked by
    `valid`.
-4. Seeds: the top `seed_fraction` of the valid points by score.
+4. Seeds: the top `seed_fraction` of the valid points by score (ties broken at
+   random); optionally only their connected component of largest total score
+   (`seed_component="largest"`, the appendix's "seed component").
 5. Local convex pairs: a point is kept when the segment to at least one seed lies
    inside the object's volume, tested at `samples_per_segment` points strictly
    inside the segment (lambda = m / (M + 1), m = 1..M; the end points are on the
    surface, where "inside" is ambiguous) against the signed-distance grid of
    `volume.py`, with sdf <= `inside_tolerance_voxels * spacing` counting as inside
-   (the grid is accurate to about half a voxel; a segment along a flat face has
-   sdf ~ 0 all the way and is a convex pair).
+   (the grid's volume is the object dilated by about half a voxel, so surface
+   points read sdf <= 0 and a segment along a flat face is a convex pair).
+   Optionally only seeds closer than `pair_max_distance` x the object's size
+   count (the appendix's "expand only to nearby candidate points").
 
 The sigmoid of step 1: the paper writes a plain sigma(rho); with rho in [0, 1] that
 only maps to [0.5, 0.73] and hardly down-weights a poor mask. We use a centred,
@@ -65,10 +69,21 @@ def default_config() -> config_lib.ConfigDict:
       # "adjacent": the two ring neighbours of each view; "all": every other view.
       "neighbours": "adjacent",
       "seed_fraction": 0.1,
+      # "all": every top-scored point is a seed (the paper's main text);
+      # "largest": only the connected component of seeds with the largest total
+      # score (the appendix's "high-confidence seed component"); seeds closer
+      # than seed_link_factor x the mean point spacing are connected. The main
+      # text's form is seed_component="all", pair_max_distance=1.0.
+      "seed_component": "largest",
+      "seed_link_factor": 5.0,
+      # Candidates pair only with seeds closer than this fraction of the object's
+      # size (the diagonal of the lifted points' bounding box): the appendix's
+      # "expand only to nearby candidate points". >= 1 disables it.
+      "pair_max_distance": 0.3,
       "samples_per_segment": 16,
-      # A segment sample is inside when sdf <= this many voxels (the grid's error
-      # is about half a voxel).
-      "inside_tolerance_voxels": 0.75,
+      # A segment sample is inside when sdf <= this many voxels (volume.py's grid
+      # is already the object dilated by about half a voxel).
+      "inside_tolerance_voxels": 0.25,
       # Seeds are tested in chunks of this many (bounds memory: N x chunk x M).
       "seed_chunk": 32,
       # Lifted points kept per (object, intent).
@@ -94,8 +109,11 @@ class SgcrParams(NamedTuple):
   alpha: float = 0.5
   neighbours: tuple[tuple[float, ...], ...] = ()  # (I, I) weights, 0 on the diagonal
   seed_fraction: float = 0.1
+  seed_component: str = "largest"
+  seed_link_factor: float = 5.0
+  pair_max_distance: float = 0.3
   samples_per_segment: int = 16
-  inside_tolerance_voxels: float = 0.75
+  inside_tolerance_voxels: float = 0.25
   seed_chunk: int = 32
   num_points: int = 1024
   subsample: str = "fps"
@@ -145,6 +163,9 @@ def params_from_config(cfg: config_lib.ConfigDict | None = None,
       "seed_chunk": cfg.seed_chunk >= 1, "num_points": cfg.num_points >= 1,
       "subsample": cfg.subsample in ("fps", "random"),
       "fps_candidates": cfg.fps_candidates >= 1,
+      "seed_component": cfg.seed_component in ("all", "largest"),
+      "seed_link_factor": cfg.seed_link_factor > 0,
+      "pair_max_distance": cfg.pair_max_distance > 0,
   }
   for key, ok in checks.items():
     if not ok:
@@ -154,7 +175,9 @@ def params_from_config(cfg: config_lib.ConfigDict | None = None,
       sigmoid_center=float(cfg.sigmoid_center), sigmoid_scale=float(cfg.sigmoid_scale),
       tau=float(cfg.tau), alpha=float(cfg.alpha),
       neighbours=tuple(tuple(float(x) for x in row) for row in nbr),
-      seed_fraction=float(cfg.seed_fraction),
+      seed_fraction=float(cfg.seed_fraction), seed_component=str(cfg.seed_component),
+      seed_link_factor=float(cfg.seed_link_factor),
+      pair_max_distance=float(cfg.pair_max_distance),
       samples_per_segment=int(cfg.samples_per_segment),
       inside_tolerance_voxels=float(cfg.inside_tolerance_voxels),
       seed_chunk=int(cfg.seed_chunk), num_points=int(cfg.num_points),
@@ -202,10 +225,10 @@ def _support_pair(points_i, mask_j, depth_j, K_j, world_to_cam_j, tau):
   return in_image & (z > 0) & (d_j > 0) & (jnp.abs(d_j - z) < tau) & (m_j > 0.5)
 
 
-@jax.jit
+@functools.partial(jax.jit, static_argnames="neighbours")
 def cross_view_support(mask: jax.Array, depth: jax.Array, K: jax.Array,
                        world_to_cam: jax.Array, cam_to_world: jax.Array,
-                       tau: float) -> jax.Array:
+                       tau: float, neighbours: tuple | None = None) -> jax.Array:
   """Which views support which mask pixels (every ordered pair of views).
 
   Args:
@@ -213,18 +236,28 @@ def cross_view_support(mask: jax.Array, depth: jax.Array, K: jax.Array,
     depth: (I, H, W) camera z, 0 on background.
     K: (I, 3, 3); world_to_cam, cam_to_world: (I, 4, 4).
     tau: depth-consistency threshold (metres).
+    neighbours: optional static (I, I) nested tuple of N(i) (`SgcrParams.neighbours`);
+      only pairs with a non-zero entry are computed (the others read False).
 
   Returns:
     support (I, I, H, W) bool: support[i, j, v, u] is true when pixel (u, v) of
     view i is in M~_i, has depth, and re-projects into view j at a pixel that lies
-    in M~_j with |D_j - z_ij| < tau. The diagonal (j = i) is included; the
-    neighbour matrix decides which pairs count.
+    in M~_j with |D_j - z_ij| < tau. Without `neighbours` every pair (the diagonal
+    included) is computed and the neighbour matrix decides which pairs count.
   """
+  n_views = mask.shape[0]
   points = jax.vmap(camera.backproject)(depth, K, cam_to_world)  # (I, H, W, 3)
-  pair = jax.vmap(  # over source views i
-      jax.vmap(_support_pair, in_axes=(None, 0, 0, 0, 0, None)),  # over targets j
-      in_axes=(0, None, None, None, None, None))
-  support = pair(points, mask, depth, K, world_to_cam, tau)
+  if neighbours is None:
+    pairs = [(i, j) for i in range(n_views) for j in range(n_views)]
+  else:
+    pairs = [(i, j) for i in range(n_views) for j in range(n_views)
+             if neighbours[i][j] != 0]
+  src = np.array([p[0] for p in pairs], np.int32)
+  dst = np.array([p[1] for p in pairs], np.int32)
+  per_pair = jax.vmap(_support_pair, in_axes=(0, 0, 0, 0, 0, None))(
+      points[src], mask[dst], depth[dst], K[dst], world_to_cam[dst], tau)
+  support = jnp.zeros((n_views, n_views) + mask.shape[1:], bool)
+  support = support.at[src, dst].set(per_pair)
   source_ok = mask & (depth > 0)
   return support & source_ok[:, None]
 
@@ -393,14 +426,16 @@ def num_seeds(n_valid: jax.Array, seed_fraction: float) -> jax.Array:
   return jnp.where(n_valid > 0, jnp.maximum(n, 1), 0)
 
 
-def select_seeds(scores: jax.Array, valid: jax.Array,
-                 seed_fraction: float) -> tuple[jax.Array, jax.Array]:
+def select_seeds(scores: jax.Array, valid: jax.Array, seed_fraction: float,
+                 key: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
   """The top `seed_fraction` of the valid points by score.
 
-  Ties are broken by index (lower first), as `lax.top_k` does.
+  Scores take few distinct values (sums of per-view confidences), so ties are
+  common: with a `key` they are broken at random (a jitter far below any score
+  difference), without one by index (lower first), as `lax.top_k` does.
 
   Args:
-    scores: (N,); valid: (N,) bool; seed_fraction in (0, 1].
+    scores: (N,); valid: (N,) bool; seed_fraction in (0, 1]; key: optional PRNG key.
 
   Returns:
     (seed_index (S,) int32, seed_valid (S,) bool) with the static
@@ -408,15 +443,55 @@ def select_seeds(scores: jax.Array, valid: jax.Array,
   """
   n = scores.shape[0]
   s_max = max(1, math.ceil(seed_fraction * n - 1e-4))
-  _, idx = jax.lax.top_k(jnp.where(valid, scores, -jnp.inf), s_max)
+  ranked = scores
+  if key is not None:
+    ranked = scores + 1e-6 * jax.random.uniform(key, scores.shape)
+  _, idx = jax.lax.top_k(jnp.where(valid, ranked, -jnp.inf), s_max)
   count = num_seeds(jnp.sum(valid), seed_fraction)
   return idx.astype(jnp.int32), jnp.arange(s_max) < count
+
+
+def mean_spacing(points: jax.Array, valid: jax.Array, queries: jax.Array,
+                 query_valid: jax.Array) -> jax.Array:
+  """Mean distance from each valid query to its nearest other valid point.
+
+  Args: points (N, 3), valid (N,), queries (S, 3) (a subset of the points),
+  query_valid (S,). Returns () (0 when fewer than two valid points).
+  """
+  d2 = jnp.sum(jnp.square(queries[:, None] - points[None]), -1)  # (S, N)
+  d2 = jnp.where(valid[None] & (d2 > 0), d2, jnp.inf)
+  nn = jnp.sqrt(jnp.min(d2, axis=1))
+  ok = query_valid & jnp.isfinite(nn)
+  return jnp.sum(jnp.where(ok, nn, 0.0)) / jnp.maximum(jnp.sum(ok), 1)
+
+
+def largest_component(points: jax.Array, valid: jax.Array, weights: jax.Array,
+                      radius: jax.Array) -> jax.Array:
+  """The connected component (radius graph) of the valid points with the largest
+  total weight.
+
+  Args: points (S, 3), valid (S,) bool, weights (S,), radius (): points closer than
+  this are linked. Returns (S,) bool, a subset of `valid`.
+  """
+  s = points.shape[0]
+  d2 = jnp.sum(jnp.square(points[:, None] - points[None]), -1)
+  adj = (d2 <= radius ** 2) & valid[:, None] & valid[None]
+  labels = jnp.where(valid, jnp.arange(s), s)
+
+  def body(_, lab):  # min-label propagation; S rounds always suffice
+    return jnp.minimum(lab, jnp.min(jnp.where(adj, lab[None], s), axis=1))
+
+  labels = jax.lax.fori_loop(0, s, body, labels)
+  totals = jax.ops.segment_sum(jnp.where(valid, weights, 0.0), labels, s + 1)[:s]
+  best = jnp.argmax(totals)
+  return valid & (labels == best)
 
 
 def convex_pair_keep(points: jax.Array, valid: jax.Array, seed_points: jax.Array,
                      seed_valid: jax.Array, volume: volume_lib.Volume,
                      samples_per_segment: int = 16, tolerance: jax.Array | float = 0.0,
-                     seed_chunk: int = 32) -> jax.Array:
+                     seed_chunk: int = 32,
+                     max_distance: jax.Array | float = jnp.inf) -> jax.Array:
   """Points forming a locally convex pair with at least one seed.
 
   A pair (q, s) is convex when sdf((1 - lam) q + lam s) <= tolerance for every
@@ -425,7 +500,8 @@ def convex_pair_keep(points: jax.Array, valid: jax.Array, seed_points: jax.Array
   Args:
     points: (N, 3); valid: (N,) bool; seed_points: (S, 3); seed_valid: (S,) bool;
     volume: the object's signed-distance grid; samples_per_segment: M (static);
-    tolerance: metres; seed_chunk: seeds tested per step (static; memory N x chunk x M).
+    tolerance: metres; seed_chunk: seeds tested per step (static; memory N x chunk x M);
+    max_distance: pairs longer than this (metres) do not count.
 
   Returns:
     (N,) bool, false on padding.
@@ -444,7 +520,8 @@ def convex_pair_keep(points: jax.Array, valid: jax.Array, seed_points: jax.Array
     seg = (points[:, None, None, :] * (1.0 - lam)[None, None, :, None] +
            sp[None, :, None, :] * lam[None, None, :, None])  # (N, chunk, M, 3)
     ok = jnp.all(volume_lib.sdf_lookup(volume, seg) <= tolerance, axis=-1)
-    return jnp.any(ok & sv[None, :], axis=1)  # (N,)
+    near = jnp.sum(jnp.square(points[:, None] - sp[None]), -1) <= max_distance ** 2
+    return jnp.any(ok & near & sv[None, :], axis=1)  # (N,)
 
   per_chunk = jax.lax.map(one_chunk, (seed_points.reshape(n_chunks, chunk, 3),
                                       seed_valid.reshape(n_chunks, chunk)))
@@ -527,7 +604,7 @@ def sgcr(inputs: SgcrInputs, key: jax.Array, params: SgcrParams) -> SgcrOutputs:
                               params.sigmoid_center, params.sigmoid_scale)
   s0 = initial_scores(cbar, mask)
   support = cross_view_support(mask, inputs.depth, inputs.K, inputs.world_to_cam,
-                               inputs.cam_to_world, params.tau)
+                               inputs.cam_to_world, params.tau, params.neighbours)
   s_ref = refine_semantic(s0, support, cbar, jnp.asarray(params.neighbours),
                           params.alpha)
   s_ref = jnp.where(mask, s_ref, 0.0)
@@ -538,17 +615,29 @@ def sgcr(inputs: SgcrInputs, key: jax.Array, params: SgcrParams) -> SgcrOutputs:
   flat_points = lifted.reshape(-1, 3)
   flat_valid = mask.reshape(-1)
   flat_score = s_norm.reshape(-1)
-  idx, valid = subsample(key, flat_points, flat_valid, flat_score,
+  key_sub, key_seed = jax.random.split(key)
+  idx, valid = subsample(key_sub, flat_points, flat_valid, flat_score,
                          params.num_points, params.subsample, params.fps_candidates)
   points = jnp.where(valid[:, None], flat_points[idx], 0.0)
   normals = jnp.where(valid[:, None], inputs.normals.reshape(-1, 3)[idx], 0.0)
   score = jnp.where(valid, flat_score[idx], 0.0)
   score_raw = jnp.where(valid, s0.reshape(-1)[idx], 0.0)
 
-  seed_idx, seed_valid = select_seeds(score, valid, params.seed_fraction)
+  seed_idx, seed_valid = select_seeds(score, valid, params.seed_fraction, key_seed)
+  seed_points = points[seed_idx]
+  if params.seed_component == "largest":
+    link = params.seed_link_factor * mean_spacing(points, valid, seed_points,
+                                                  seed_valid)
+    seed_valid = largest_component(seed_points, seed_valid, score[seed_idx], link)
+  lo = jnp.min(jnp.where(valid[:, None], points, jnp.inf), axis=0)
+  hi = jnp.max(jnp.where(valid[:, None], points, -jnp.inf), axis=0)
+  size = jnp.where(jnp.any(valid), jnp.linalg.norm(hi - lo), 0.0)
+  max_distance = (jnp.inf if params.pair_max_distance >= 1.0
+                  else params.pair_max_distance * size)
   tolerance = params.inside_tolerance_voxels * inputs.volume.spacing
-  keep = convex_pair_keep(points, valid, points[seed_idx], seed_valid, inputs.volume,
-                          params.samples_per_segment, tolerance, params.seed_chunk)
+  keep = convex_pair_keep(points, valid, seed_points, seed_valid, inputs.volume,
+                          params.samples_per_segment, tolerance, params.seed_chunk,
+                          max_distance)
   is_seed = jnp.zeros_like(valid).at[seed_idx].max(seed_valid)
   keep = (keep | is_seed) & valid
   return SgcrOutputs(

@@ -6,14 +6,21 @@ inside the object?". Meshes do not run on a GPU, so each object is turned once
 and the test becomes a trilinear lookup in JAX that jits and vmaps.
 
 Building the grid (`build_volume`):
-  1. occupancy of every voxel centre with `trimesh` ray parity (`contains`),
-     one closed body at a time and OR-ed, so meshes made of overlapping closed
-     parts (a handle pushed into a body) are still filled correctly;
-  2. the signed distance from occupancy with an exact Euclidean distance transform
-     (`scipy.ndimage.distance_transform_edt`), offset by half a voxel so the zero
-     level lies halfway between an inside and an outside voxel centre.
-The grid's error is therefore about half a voxel (`spacing / 2`) near the surface;
-SGCR's inside test uses a tolerance of that order (see `sgcr.default_config`).
+  1. occupancy of every voxel centre by ray parity, one ray per grid column
+     (Embree through `trimesh`), one closed body at a time and OR-ed, so meshes
+     made of overlapping closed parts (a handle pushed into a body) are still
+     filled correctly;
+  2. plus every voxel the surface passes through (found from a dense seeded
+     surface sampling): a part thinner than a voxel (a knife's blade, a spatula)
+     has no voxel centre inside it and would otherwise vanish from the grid;
+  3. the signed distance from that occupancy with an exact Euclidean distance
+     transform (`scipy.ndimage.distance_transform_edt`), offset by half a voxel so
+     the zero level lies halfway between an occupied and an empty voxel centre.
+So the grid's volume is the object dilated by up to about one voxel: the zero
+level lies 0 to ~1.4 voxels outside the true surface (about half a voxel on
+average), points on the surface read sdf <= 0, and gaps or concavities narrower
+than about a voxel are filled. SGCR's inside test adds a small tolerance on top
+(`sgcr.default_config().inside_tolerance_voxels`).
 
 Grid layout: `sdf (R, R, R) float32` indexed `[ix, iy, iz]`, the voxel centre of
 `[ix, iy, iz]` at `origin + spacing * (ix, iy, iz)`; one isotropic spacing.
@@ -36,27 +43,69 @@ class Volume(NamedTuple):
   spacing: np.ndarray | jax.Array  # () voxel size, metres
 
 
-def _occupancy(mesh, points: np.ndarray) -> np.ndarray:
-  """Inside test for (P, 3) points, robust to meshes made of several closed bodies."""
+def _column_occupancy(body, axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
+  """Voxel-centre occupancy of one closed body by ray parity along z columns.
+
+  One ray per (ix, iy) column (R^2 rays instead of R^3 point queries): the centres
+  between the 1st and 2nd, 3rd and 4th, ... crossing are inside. Columns with an
+  odd number of distinct crossings (a ray grazing an edge or a vertex) are
+  answered point by point with `trimesh`'s `contains` instead.
+  """
+  res = len(axis)
+  xs, ys, zs = axis + origin[0], axis + origin[1], axis + origin[2]
+  lo, hi = body.bounds
+  ix = np.flatnonzero((xs >= lo[0]) & (xs <= hi[0]))
+  iy = np.flatnonzero((ys >= lo[1]) & (ys <= hi[1]))
+  out = np.zeros((res,) * 3, bool)
+  if ix.size == 0 or iy.size == 0:
+    return out
+  gx, gy = np.meshgrid(ix, iy, indexing="ij")
+  gx, gy = gx.ravel(), gy.ravel()
+  start = zs[0] - 1.0 - (hi[2] - lo[2])
+  origins = np.stack([xs[gx], ys[gy], np.full(gx.size, start)], -1)
+  directions = np.tile([0.0, 0.0, 1.0], (gx.size, 1))
+  locations, ray_index, _ = body.ray.intersects_location(origins, directions,
+                                                         multiple_hits=True)
+  hits = [[] for _ in range(gx.size)]
+  for r, z in zip(ray_index, locations[:, 2]):
+    hits[r].append(z)
+  bad = []
+  for r, zc in enumerate(hits):
+    if not zc:
+      continue
+    zc = np.sort(np.asarray(zc))
+    zc = zc[np.r_[True, np.diff(zc) > 1e-9]]  # an edge hit is reported twice
+    if zc.size % 2:
+      bad.append(r)
+      continue
+    col = np.zeros(res, bool)
+    for z0, z1 in zip(zc[0::2], zc[1::2]):
+      col |= (zs > z0) & (zs < z1)
+    out[gx[r], gy[r]] = col
+  if bad:
+    bad = np.asarray(bad)
+    pts = np.stack(np.broadcast_arrays(xs[gx[bad]][:, None], ys[gy[bad]][:, None],
+                                       zs[None, :]), -1).reshape(-1, 3)
+    out[gx[bad], gy[bad]] = body.contains(pts).reshape(len(bad), res)
+  return out
+
+
+def _occupancy(mesh, axis: np.ndarray, origin: np.ndarray) -> np.ndarray:
+  """(R, R, R) voxel-centre occupancy, robust to meshes of several closed bodies."""
   # Ray parity is wrong where closed bodies overlap, so test each body alone.
   bodies = mesh.split(only_watertight=False) if mesh.body_count > 1 else [mesh]
-  inside = np.zeros(len(points), bool)
+  inside = np.zeros((len(axis),) * 3, bool)
   for body in bodies:
     if len(body.faces) < 4:
       continue
-    lo, hi = body.bounds
-    near = np.all((points >= lo) & (points <= hi), axis=1)
-    if not near.any():
-      continue
-    if body.is_watertight:
-      inside[near] |= body.contains(points[near])
-    else:
-      # An open piece has no inside; its convex hull is the best guess we have.
-      inside[near] |= body.convex_hull.contains(points[near])
+    # An open piece has no inside; its convex hull is the best guess we have.
+    inside |= _column_occupancy(body if body.is_watertight else body.convex_hull,
+                                axis, origin)
   return inside
 
 
-def build_volume(mesh, resolution: int = 64, margin_voxels: int = 3) -> Volume:
+def build_volume(mesh, resolution: int = 64, margin_voxels: int = 3,
+                 surface_density: float = 8.0) -> Volume:
   """Builds the signed-distance grid of a (watertight) trimesh.
 
   Args:
@@ -64,6 +113,8 @@ def build_volume(mesh, resolution: int = 64, margin_voxels: int = 3) -> Volume:
     resolution: R voxels along each axis (>= 8).
     margin_voxels: empty voxels kept around the mesh's bounding box, so the
       surface never touches the grid border.
+    surface_density: surface samples per voxel-face area used to find the
+      voxels the surface passes through.
 
   Returns:
     Volume with `sdf (R, R, R)` float32, `origin (3,)` float32, `spacing ()`.
@@ -88,9 +139,22 @@ def build_volume(mesh, resolution: int = 64, margin_voxels: int = 3) -> Volume:
   center = 0.5 * (lo + hi)
   origin = center - 0.5 * spacing * (resolution - 1)
   axis = np.arange(resolution) * spacing
-  grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1) + origin
-  inside = _occupancy(mesh, grid.reshape(-1, 3)).reshape((resolution,) * 3)
+  inside = _occupancy(mesh, axis, origin)
+  inside |= _surface_voxels(mesh, origin, spacing, resolution, surface_density)
   return volume_from_occupancy(inside, origin, spacing)
+
+
+def _surface_voxels(mesh, origin, spacing, resolution, density) -> np.ndarray:
+  """(R, R, R) bool: voxels (cubes around the centres) the surface passes through."""
+  import trimesh
+  count = int(min(2_000_000, max(1000, density * mesh.area / spacing ** 2)))
+  samples, _ = trimesh.sample.sample_surface(mesh, count, seed=0)
+  samples = np.concatenate([np.asarray(samples), np.asarray(mesh.vertices)])
+  idx = np.round((samples - origin) / spacing).astype(np.int64)
+  idx = idx[np.all((idx >= 0) & (idx < resolution), axis=1)]
+  out = np.zeros((resolution,) * 3, bool)
+  out[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+  return out
 
 
 def volume_from_occupancy(inside: np.ndarray, origin: np.ndarray,

@@ -116,6 +116,12 @@ def test_cross_view_support_matches_numpy(scene):
   # |delta| = tau; allow a handful of such pixels, and require real support.
   assert want[0, 2].sum() > 20 and want[2, 0].sum() > 20
   assert (got != want).sum() <= max(3, 0.01 * want.sum())
+  # Only the neighbour pairs: the same values there, False elsewhere.
+  nbr = sgcr.params_from_config().neighbours
+  only = np.asarray(sgcr.cross_view_support(
+      jnp.asarray(scene["mask"]), v["depth"], v["K"], v["world_to_cam"],
+      v["cam_to_world"], tau, nbr))
+  np.testing.assert_array_equal(only, got & (np.asarray(nbr) > 0)[:, :, None, None])
   # A view supports itself on its whole valid mask.
   for i in range(4):
     np.testing.assert_array_equal(got[i, i], scene["mask"][i] & (v["depth"][i] > 0))
@@ -175,14 +181,29 @@ def test_volume_agrees_with_trimesh_contains():
     truth |= body.contains(pts)
   sdf = np.asarray(volume.sdf_lookup(vol, jnp.asarray(pts, jnp.float32)))
   np.testing.assert_allclose(sdf, volume.sdf_lookup_np(vol, pts), atol=1e-6)
-  # Exact distance to the surface: only points within a voxel of it may disagree.
+  # Exact distance to the surface: the grid is the object dilated by up to
+  # sqrt(3)/2 voxel (surface voxels count as occupied), so only points within
+  # ~1.4 voxels of the surface may disagree.
   dist = np.min([np.abs(trimesh.proximity.signed_distance(b, pts))
                  for b in mesh.split(only_watertight=False)], axis=0)
-  far = dist > float(vol.spacing)
+  far = dist > 1.5 * float(vol.spacing)
   assert far.sum() > 2000
   np.testing.assert_array_equal(sdf[far] <= 0, truth[far])
   # The grid's distances are close to the true ones.
   assert np.median(np.abs(np.abs(sdf[far]) - dist[far])) < float(vol.spacing)
+  # Points on the surface are inside.
+  surf, _ = trimesh.sample.sample_surface(mesh, 500, seed=1)
+  assert np.all(np.asarray(volume.sdf_lookup(vol, jnp.asarray(surf, jnp.float32))) <= 0)
+
+
+def test_volume_keeps_thin_parts():
+  plate = trimesh.creation.box((0.2, 0.05, 0.002))  # far thinner than a voxel
+  vol = volume.build_volume(plate, 32, 2)
+  assert float(vol.spacing) > 0.003
+  pts = np.array([[0.05, 0.0, 0.0], [-0.08, 0.01, 0.0005], [0.0, 0.0, 0.02]])
+  np.testing.assert_array_equal(
+      np.asarray(volume.sdf_lookup(vol, jnp.asarray(pts, jnp.float32))) <= 0,
+      [True, True, False])
 
 
 def _convex_np(points, valid, seeds, seed_valid, vol, m, tol):
@@ -206,7 +227,7 @@ def test_convex_pairs_two_separated_boxes():
   pts = pts.astype(np.float32)
   on_a = pts[:, 0] < 0
   seeds = pts[on_a][:6]
-  tol = 0.75 * float(vol.spacing)
+  tol = 0.25 * float(vol.spacing)
   valid = np.ones(len(pts), bool)
   valid[-10:] = False  # padding
   got = np.asarray(sgcr.convex_pair_keep(
@@ -229,7 +250,7 @@ def test_convex_pairs_two_separated_boxes():
 def test_convex_pairs_l_shape():
   mesh = _l_shape()
   vol = volume.build_volume(mesh, 48, 3)
-  tol = 0.75 * float(vol.spacing)
+  tol = 0.25 * float(vol.spacing)
   # A seed at the tip of the horizontal arm's top face; candidates on the same face
   # (convex pair: the segment runs along the face), on the vertical arm's top
   # (segment crosses the concave corner outside) and on the vertical arm's
@@ -260,6 +281,7 @@ def params():
   cfg = sgcr.default_config()
   cfg.num_points = 128
   cfg.tau = 0.003
+  cfg.seed_component, cfg.pair_max_distance = "all", 1.0  # the main text's form
   return sgcr.params_from_config(cfg)
 
 
@@ -342,3 +364,48 @@ def test_sgcr_bad_inputs_raise(scene, params):
   cfg.seed_fraction = 0.0
   with pytest.raises(ValueError, match="seed_fraction"):
     sgcr.params_from_config(cfg)
+
+
+def test_largest_component_matches_scipy():
+  from scipy.sparse import csgraph
+  from scipy.spatial import distance_matrix
+  rng = np.random.default_rng(8)
+  pts = np.concatenate([rng.normal(0, 0.01, (12, 3)), rng.normal(0.2, 0.01, (20, 3)),
+                        rng.normal(-0.3, 0.01, (5, 3))]).astype(np.float32)
+  valid = rng.random(len(pts)) < 0.9
+  weights = rng.random(len(pts)).astype(np.float32)
+  weights[32:] = 5.0  # the small cluster carries the largest total weight
+  r = 0.04
+  got = np.asarray(sgcr.largest_component(jnp.asarray(pts), jnp.asarray(valid),
+                                          jnp.asarray(weights), r))
+  adj = (distance_matrix(pts, pts) <= r) & valid[:, None] & valid[None]
+  _, labels = csgraph.connected_components(adj, directed=False)
+  totals = {l: weights[(labels == l) & valid].sum() for l in set(labels[valid])}
+  best = max(totals, key=totals.get)
+  np.testing.assert_array_equal(got, (labels == best) & valid)
+  assert got[32:].any() and not got[:32].any()
+
+
+def test_convex_pairs_max_distance(scene):
+  mesh = trimesh.creation.box((0.1, 0.02, 0.02))
+  vol = volume.Volume(*map(jnp.asarray, volume.build_volume(mesh, 32, 2)))
+  pts = np.array([[-0.05, 0, 0.01], [-0.03, 0, 0.01], [0.0, 0, 0.01],
+                  [0.05, 0, 0.01]], np.float32)
+  seed = pts[:1]
+  keep = sgcr.convex_pair_keep(jnp.asarray(pts), jnp.ones(4, bool), jnp.asarray(seed),
+                               jnp.ones(1, bool), vol, 8, 0.0, 4, 0.04)
+  np.testing.assert_array_equal(np.asarray(keep), [True, True, False, False])
+
+
+def test_sgcr_default_seed_component_is_compact(scene):
+  cfg = sgcr.default_config()
+  cfg.num_points = 128
+  out = sgcr.sgcr(_inputs(scene), jax.random.key(0), sgcr.params_from_config(cfg))
+  valid, keep, seed = (np.asarray(out.valid_raw), np.asarray(out.valid),
+                       np.asarray(out.seed))
+  pts = np.asarray(out.points)
+  assert 0 < seed.sum() <= 13 and np.all(keep[seed]) and np.all(valid[keep])
+  # Every kept point lies within pair_max_distance of a seed.
+  size = np.linalg.norm(pts[valid].max(0) - pts[valid].min(0))
+  d = np.linalg.norm(pts[keep][:, None] - pts[seed][None], axis=-1).min(1)
+  assert d.max() <= cfg.pair_max_distance * size + 1e-5

@@ -107,10 +107,25 @@ def test_episode_records_take_the_last_live_step():
   raw = {"alive": alive, "goal_dist": np.array([[0.1, 0.0, 0.0, 0.0],
                                                 [0.0, 0.1, 0.0, 0.1]]),
          "sad": np.array([[9, 8, 0.03, 5], [1, 2, 3, 0.05]]),
-         "joint_pos_traj": np.arange(16.0).reshape(2, 4, 2)}
+         "joint_pos": np.arange(16.0).reshape(2, 4, 2)}
   rec = evaluate.episode_records(raw, C)
   np.testing.assert_array_equal(rec["success"], [True, False])
   np.testing.assert_array_equal(rec["success_latched"], [True, True])
   np.testing.assert_allclose(rec["sad"], [0.03, 0.05])
   np.testing.assert_allclose(rec["joints"], [[4, 5], [14, 15]])
   np.testing.assert_array_equal(rec["touched"], [True, False])
+
+
+def test_episode_records_fall_back_to_the_env_success_flags():
+  class C:
+    class eval:
+      success_radius, success_steps, isr_threshold = 0.05, 2, 0.04
+  alive = np.array([[1, 1, 1, 0], [1, 1, 1, 1]], bool)
+  raw = {"alive": alive, "success": np.array([[0, 0, 1, 0], [0, 0, 0, 0]]),
+         "success_latched": np.array([[0, 1, 1, 1], [0, 1, 1, 1]]),
+         "touched": np.array([[0, 0, 1, 0], [1, 1, 1, 0]])}
+  rec = evaluate.episode_records(raw, C)
+  np.testing.assert_array_equal(rec["success"], [True, False])
+  np.testing.assert_array_equal(rec["success_latched"], [True, True])
+  np.testing.assert_array_equal(rec["touched"], [True, False])
+  assert np.isnan(rec["sad"]).all()

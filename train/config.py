@@ -62,16 +62,18 @@ def _base() -> dict[str, Any]:
       "contact": _stage_default("contact"),
       "ik": _stage_default("ik"),
       "env": {
-          "name": "grasp_lift",
-          # Dotted overrides passed to envs.load(name, config_overrides=...),
-          # as "key=value" strings (the env's own config keys).
+          "name": "ShadowLift",  # envs.load name; the hand follows `hand`
+          # Extra dotted overrides of the env's own config, "key=value" strings.
           "overrides": (),
-          # Reward guidance switches (the paper's ablation): pseudo pose,
-          # contact-conditioned term. The env config keys they set:
-          "use_pose_reward": True,
-          "use_contact_reward": True,
-          "pose_reward_key": "reward_config.scales.pose",
-          "contact_reward_key": "reward_config.scales.contact",
+      },
+      # The paper's guidance switches (its ablation table). contact_points picks
+      # the contact-map point set the IK and the env use: "valid" (full SGCR),
+      # "valid_semantic" (cross-view refinement only, no local-convexity step),
+      # "valid_raw" (the lifted proposal masks).
+      "guidance": {
+          "pose_reward": True,
+          "contact_reward": True,
+          "contact_points": "valid",
       },
       "ppo": {
           # Brax ppo.train argument names (see ppo.brax_kwargs).
@@ -136,11 +138,12 @@ def _base() -> dict[str, Any]:
       "ablate": {
           # Variant name -> dotted overrides of this config.
           "variants": {
-              "task_only": ("env.use_pose_reward=False",
-                            "env.use_contact_reward=False"),
-              "pseudo_pose": ("env.use_contact_reward=False",
-                              "contact.use_geometric_refinement=False"),
-              "contact_map": ("contact.use_geometric_refinement=False",),
+              "task_only": ("guidance.pose_reward=False",
+                            "guidance.contact_reward=False",
+                            "guidance.contact_points=valid_semantic"),
+              "pseudo_pose": ("guidance.contact_reward=False",
+                              "guidance.contact_points=valid_semantic"),
+              "contact_map": ("guidance.contact_points=valid_semantic",),
               "sgcr": (),
           },
           "num_timesteps": 0,  # 0: the preset's ppo.num_timesteps
@@ -222,5 +225,8 @@ def validate(cfg: cfglib.ConfigDict) -> None:
     raise ValueError("train.num_checkpoints must be >= 1")
   if cfg.network.activation not in ("swish", "elu", "relu", "tanh"):
     raise ValueError(f"network.activation {cfg.network.activation!r} unknown")
+  if cfg.guidance.contact_points not in ("valid", "valid_semantic", "valid_raw"):
+    raise ValueError(f"guidance.contact_points {cfg.guidance.contact_points!r}: "
+                     "use valid | valid_semantic | valid_raw")
   if cfg.eval.success_steps < 1:
     raise ValueError("eval.success_steps must be >= 1")

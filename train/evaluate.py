@@ -9,13 +9,16 @@ into GSR (20-step rule and latched), mSAD, ISR and SD with 95 % intervals, per
 split, per category and per intent; `eval.json` + `eval.md` are written, and a
 few rollout videos.
 
-What the env must expose (looked up in `state.metrics`, then `state.info`; the
-names are `eval.*_key`-free constants below):
-  goal_dist ()  object-to-goal distance (m)
-  sad ()        fingertip-contact distance to the intended region (m)
-  joint_pos (J,)  the hand's joint configuration
-  object_index (), intent_index ()  the episode's row (optional)
-  touched_intended_part ()  bool (optional; else SAD < isr_threshold)
+What the env must expose (first name found in `state.metrics`, then
+`state.info`; see KEYS):
+  goal_dist ()   object-to-goal distance (m): both success rules are scored
+                 here with eval.success_radius/success_steps. Without it, the
+                 env's own `success` / `success_latched` flags are used.
+  sad ()         fingertip-contact distance to the intended region (m)
+  joint_pos (J,) the hand's joint configuration (`theta` in envs.LiftEnv)
+  touched ()     1 when the fingertips touch the intended region (`contact/b`)
+  object_index (), intent_index ()  the episode's (object, intent), or the env's
+                 bank row (`object_id`) mapped through `env.bank`.
 """
 
 from __future__ import annotations
@@ -32,51 +35,62 @@ from second_grasp_jax import io
 from second_grasp_jax.progress import progress, warn
 from second_grasp_jax.train import metrics as metrics_lib
 
-STEP_KEYS = ("goal_dist", "sad")
-FINAL_KEYS = ("joint_pos", "touched_intended_part")
-START_KEYS = ("object_index", "intent_index")
+# Quantity -> the names it may have in an env's metrics/info (first found wins).
+KEYS = {
+    "goal_dist": ("goal_dist",),
+    "sad": ("sad", "contact/sad"),
+    "joint_pos": ("joint_pos", "theta"),
+    "touched": ("touched_intended_part", "contact/b"),
+    "success": ("success",),
+    "success_latched": ("success_latched",),
+    "row": ("object_id",),
+    "object_index": ("object_index",),
+    "intent_index": ("intent_index",),
+}
+PER_STEP = ("goal_dist", "sad", "joint_pos", "touched", "success", "success_latched")
+AT_RESET = ("row", "object_index", "intent_index")
 
 
-def _lookup(state, name: str):
-  if name in state.metrics:
-    return state.metrics[name]
-  if name in state.info:
-    return state.info[name]
+def _lookup(state, quantity: str):
+  for name in KEYS[quantity]:
+    if name in state.metrics:
+      return state.metrics[name]
+    if name in state.info:
+      return state.info[name]
   return None
 
 
 def make_rollout(env, policy_fn: Callable[[Any], jax.Array], episode_length: int):
-  """A jitted `rollout(rngs (B, 2)) -> dict` of per-episode arrays.
+  """A jitted `rollout(rngs (B, 2), rows (B,) | None) -> dict` of arrays.
 
-  Returns arrays: `goal_dist (B, T)`, `sad (B, T)`, `alive (B, T)` (True while
-  the episode had not ended before that step), `joint_pos (B, J)` at the end,
-  `object_index (B,)`, `intent_index (B,)`, optional `touched_intended_part (B, T)`.
-  A key the env lacks is left out.
+  With `rows` (and an env with `reset_with_object`), episode b holds bank row
+  rows[b]; otherwise the env draws its row. Returns `alive (B, T)` (True while
+  the episode had not ended before that step), each PER_STEP quantity the env
+  has as `(B, T, ...)`, and the AT_RESET ones as `(B,)`.
   """
-  reset = jax.vmap(env.reset)
   step = jax.vmap(env.step)
 
-  def run(rngs):
-    state = reset(rngs)
-    start = {k: _lookup(state, k) for k in START_KEYS}
+  def run(rngs, rows):
+    if rows is None:
+      state = jax.vmap(env.reset)(rngs)
+    else:
+      state = jax.vmap(env.reset_with_object)(rngs, rows)
+    start = {k: _lookup(state, k) for k in AT_RESET}
 
     def body(carry, _):
       state, alive = carry
-      action = policy_fn(state.obs)
-      nstate = step(state, action)
-      rec = {k: _lookup(nstate, k) for k in STEP_KEYS + ("touched_intended_part",)}
+      nstate = step(state, policy_fn(state.obs))
+      rec = {k: _lookup(nstate, k) for k in PER_STEP}
       rec = {k: v for k, v in rec.items() if v is not None}
+      data = getattr(nstate, "data", None)
+      if data is not None and hasattr(data, "qpos"):
+        rec["qpos"] = data.qpos[:1]  # episode 0 only, for the video
       rec["alive"] = alive
-      alive = alive & ~(nstate.done > 0.5)
-      # Freeze the final joints at the last live step.
-      return (nstate, alive), (rec, _lookup(nstate, "joint_pos"))
+      return (nstate, alive & ~(nstate.done > 0.5)), rec
 
     alive0 = jnp.ones(rngs.shape[0], bool)
-    (_, _), (recs, joints) = jax.lax.scan(body, (state, alive0), None,
-                                          length=episode_length)
+    _, recs = jax.lax.scan(body, (state, alive0), None, length=episode_length)
     out = {k: jnp.swapaxes(v, 0, 1) for k, v in recs.items()}
-    if joints is not None:
-      out["joint_pos_traj"] = jnp.swapaxes(joints, 0, 1)
     out.update({k: v for k, v in start.items() if v is not None})
     return out
 
@@ -84,26 +98,37 @@ def make_rollout(env, policy_fn: Callable[[Any], jax.Array], episode_length: int
 
 
 def episode_records(raw: Mapping[str, np.ndarray], cfg) -> dict[str, np.ndarray]:
-  """Per-step rollout arrays -> per-episode records (success, SAD, joints)."""
+  """Per-step rollout arrays -> per-episode records (success, SAD, joints).
+
+  Raises:
+    ValueError: when the env exposes neither `goal_dist` nor `success`.
+  """
   alive = np.asarray(raw["alive"], bool)
   e = alive.shape[0]
-  if "goal_dist" not in raw:
-    raise ValueError("env exposes no 'goal_dist' in metrics/info: cannot score GSR")
-  goal = np.asarray(raw["goal_dist"])
+  if "goal_dist" in raw:
+    goal = np.asarray(raw["goal_dist"])
+    success = metrics_lib.hold_success(goal, alive, cfg.eval.success_radius,
+                                       cfg.eval.success_steps)
+    latched = metrics_lib.latched_success(goal, alive, cfg.eval.success_radius)
+  elif "success" in raw:  # the env's own (sticky) flags, same rules
+    success = metrics_lib.last_alive(raw["success"], alive) > 0.5
+    latched = (metrics_lib.last_alive(raw["success_latched"], alive) > 0.5
+               if "success_latched" in raw else success)
+  else:
+    raise ValueError("env exposes neither 'goal_dist' nor 'success' in "
+                     "metrics/info: cannot score GSR")
   rec = {
-      "success": metrics_lib.hold_success(goal, alive, cfg.eval.success_radius,
-                                          cfg.eval.success_steps),
-      "success_latched": metrics_lib.latched_success(goal, alive,
-                                                     cfg.eval.success_radius),
-      "sad": (metrics_lib.last_alive(raw["sad"], alive) if "sad" in raw
-              else np.full(e, np.nan)),
-      "joints": (metrics_lib.last_alive(raw["joint_pos_traj"], alive)
-                 if "joint_pos_traj" in raw else np.zeros((e, 0))),
+      "success": success,
+      "success_latched": latched,
+      "sad": (metrics_lib.last_alive(raw["sad"], alive).astype(np.float64)
+              if "sad" in raw else np.full(e, np.nan)),
+      "joints": (metrics_lib.last_alive(raw["joint_pos"], alive)
+                 if "joint_pos" in raw else np.zeros((e, 0))),
       "object_index": np.asarray(raw.get("object_index", np.full(e, -1))).astype(int),
       "intent_index": np.asarray(raw.get("intent_index", np.zeros(e))).astype(int),
   }
-  if "touched_intended_part" in raw:
-    rec["touched"] = metrics_lib.last_alive(raw["touched_intended_part"], alive) > 0.5
+  if "touched" in raw:
+    rec["touched"] = metrics_lib.last_alive(raw["touched"], alive) > 0.5
   else:
     rec["touched"] = np.isfinite(rec["sad"]) & (rec["sad"] < cfg.eval.isr_threshold)
   return rec
@@ -113,23 +138,60 @@ def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
   return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-def evaluate_split(env, policy_fn, cfg, num_episodes: int, split: str
+def _bank_rows(env) -> tuple[np.ndarray, np.ndarray] | None:
+  """(object_index (K,), intent_index (K,)) of an env's bank rows, if it has one."""
+  bank = getattr(env, "bank", None)
+  if bank is None or not hasattr(env, "reset_with_object"):
+    return None
+  return np.asarray(bank.object_index), np.asarray(bank.intent_index)
+
+
+def evaluate_split(env, policy_fn, cfg, num_episodes: int, split: str,
+                   rows: np.ndarray | None = None, rollout=None
                    ) -> dict[str, np.ndarray]:
-  """Runs `num_episodes` per seed on one env; returns the pooled records."""
-  rollout = make_rollout(env, policy_fn, cfg.ppo.episode_length)
+  """Runs `num_episodes` per seed on one env; returns the pooled records.
+
+  An env with a bank and `reset_with_object` is swept row by row over `rows`
+  (default: all its rows), so each (object, intent) gets the same number of
+  episodes; another env draws its rows. `rollout` reuses a compiled rollout.
+  """
+  rollout = rollout or make_rollout(env, policy_fn, cfg.ppo.episode_length)
+  bank = _bank_rows(env)
+  sweep = None
+  if bank is not None:
+    sweep = np.arange(len(bank[0])) if rows is None else np.asarray(rows)
+    if sweep.size == 0:
+      raise ValueError(f"split {split!r} has no rows")
   batch = min(int(cfg.eval.max_envs), num_episodes)
-  parts = []
   n_batches = math.ceil(num_episodes / batch)
   jobs = [(s, b) for s in cfg.eval.seeds for b in range(n_batches)]
+  parts = []
+  first_episode = None
   for seed, b in progress(jobs, desc=f"eval {split}", unit="batch"):
     key = jax.random.fold_in(jax.random.PRNGKey(int(seed)), b)
-    raw = jax.device_get(rollout(jax.random.split(key, batch)))
+    rows = None
+    if bank is not None:
+      rows = jnp.asarray(sweep[(b * batch + np.arange(batch)) % sweep.size],
+                         jnp.int32)
+    raw = jax.device_get(rollout(jax.random.split(key, batch), rows))
+    if first_episode is None and "qpos" in raw:
+      first_episode = {"qpos": np.asarray(raw.pop("qpos"))[0],
+                       "row": None if rows is None else int(np.asarray(rows)[0])}
+    raw.pop("qpos", None)
+    if bank is not None:
+      r = np.asarray(raw.get("row", rows))
+      raw["object_index"], raw["intent_index"] = bank[0][r], bank[1][r]
     rec = episode_records(raw, cfg)
     take = min(batch, num_episodes - b * batch)
     rec = {k: v[:take] for k, v in rec.items()}
     rec["seed"] = np.full(take, int(seed))
     parts.append(rec)
-  return _concat(parts)
+  out = _concat(parts)
+  if first_episode is not None:
+    out["_first_qpos"] = first_episode["qpos"]
+    out["_first_row"] = np.array(-1 if first_episode["row"] is None
+                                 else first_episode["row"])
+  return out
 
 
 def summarize_records(rec: Mapping[str, np.ndarray], cfg) -> dict[str, Any]:
@@ -231,8 +293,9 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
 
   Args:
     policy_dir: an exported policy folder (train/export.py).
-    make_env: split name -> unwrapped env whose resets draw that split's
-      (object, intent) rows; a split it cannot build (no objects) raises
+    make_env: split name -> an unwrapped env, or `(env, rows)` with the bank
+      rows of that split (returning the same env object for every split
+      compiles the rollout once); a split it cannot build (no objects) raises
       ValueError and is skipped with a warning.
     cfg: the full config (eval and ppo.episode_length are read).
     out_dir: receives eval.json, eval.md, videos/.
@@ -241,7 +304,8 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
     categories: object index -> category, for the per-category breakdown.
     intents: (object index, intent index) -> part name.
     splits: defaults to `eval.splits`.
-    render_fn: optional `(env, policy_fn, path, cfg) -> path` writing a video.
+    render_fn: optional `(env, qpos (T, nq), row, path_stem, cfg) -> path`
+      writing a video of the split's first episode (`video.render_rollout`).
 
   Returns:
     The report written to eval.json.
@@ -257,9 +321,15 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
                             "note": f"episode length {cfg.ppo.episode_length}, "
                                     f"seeds {list(cfg.eval.seeds)}"}
   videos_left = int(cfg.eval.num_videos)
+  compiled: dict[int, Any] = {}
   for split in splits or tuple(cfg.eval.splits):
     try:
       env = make_env(split)
+      rows = None
+      if isinstance(env, tuple):
+        env, rows = env
+        if rows is not None and len(rows) == 0:
+          raise ValueError("no objects in this split")
     except ValueError as e:
       warn(f"eval: split {split!r} skipped: {e}")
       report["skipped"].append({"split": split, "reason": str(e)})
@@ -269,15 +339,25 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
     elif num_episodes:
       n = int(num_episodes)
     else:
-      rows = getattr(env, "num_rows", None) or getattr(env, "num_objects", None) or 8
-      n = int(cfg.eval.episodes_per_object) * int(rows)
-    rec = evaluate_split(env, policy_fn, cfg, n, split)
+      bank = _bank_rows(env)
+      n_rows = (len(rows) if rows is not None else
+                len(bank[0]) if bank is not None else getattr(env, "num_rows", 8))
+      n = int(cfg.eval.episodes_per_object) * int(n_rows)
+    if id(env) not in compiled:
+      compiled[id(env)] = make_rollout(env, policy_fn, cfg.ppo.episode_length)
+    rec = evaluate_split(env, policy_fn, cfg, n, split, rows=rows,
+                         rollout=compiled[id(env)])
+    first_qpos = rec.pop("_first_qpos", None)
+    first_row = int(rec.pop("_first_row", -1))
     report["splits"][split] = {"overall": summarize_records(rec, cfg),
                                **breakdown(rec, cfg, categories, intents)}
     io.write_npz(out_dir / f"episodes_{split}.npz", **rec)
     if render_fn is not None and videos_left > 0:
       try:
-        path = render_fn(env, policy_fn, out_dir / "videos" / f"{split}_0", cfg)
+        if first_qpos is None:
+          raise ValueError("the env state has no data.qpos to render")
+        path = render_fn(env, first_qpos, None if first_row < 0 else first_row,
+                         out_dir / "videos" / f"{split}_0", cfg)
         report.setdefault("videos", []).append(str(path))
         videos_left -= 1
       except Exception as e:  # a missing GL backend must not lose the metrics

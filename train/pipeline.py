@@ -17,6 +17,8 @@ import pathlib
 import time
 from typing import Any, Callable, Mapping, Sequence
 
+import numpy as np
+
 from second_grasp_jax import config as cfglib
 from second_grasp_jax import io
 
@@ -63,11 +65,12 @@ def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   if stage == "render":
     return cfg.render.to_dict()
   if stage == "contact":
-    return cfg.contact.to_dict()
+    return {"contact": cfg.contact.to_dict(),
+            "points": cfg.guidance.contact_points}
   if stage == "ik":
     return {"hand": cfg.hand, "ik": cfg.ik.to_dict()}
   if stage == "train":
-    return {k: cfg[k].to_dict() for k in ("env", "ppo", "network")} | {
+    return {k: cfg[k].to_dict() for k in ("env", "guidance", "ppo", "network")} | {
         "seed": cfg.seed, "hand": cfg.hand,
         "train": {k: v for k, v in cfg.train.to_dict().items()
                   if k not in ("keep_checkpoints", "log_every_steps")}}
@@ -182,8 +185,27 @@ def _render(ctx: Context) -> None:
 def _contact(ctx: Context) -> None:
   from second_grasp_jax.contact import maps
   cfg = cfglib.apply_overrides(maps.default_config(), _flat(ctx.cfg.contact))
-  maps.build_contact_maps(ctx.dirs["objects"], ctx.dirs["render"],
-                          ctx.dirs["contact"], cfg)
+  path = maps.build_contact_maps(ctx.dirs["objects"], ctx.dirs["render"],
+                                 ctx.dirs["contact"], cfg)
+  select_contact_points(path, ctx.cfg.guidance.contact_points)
+
+
+def select_contact_points(maps_path: io.PathLike, which: str) -> None:
+  """Makes `valid`/`scores` of contact_maps.npz the chosen SGCR stage's set.
+
+  The ablation's "contact map without SGCR" uses `valid_semantic` (cross-view
+  refinement, no local-convexity step); downstream stages read `valid` only.
+  The full-SGCR arrays are kept as `valid_sgcr`/`scores_sgcr`.
+  """
+  if which == "valid":
+    return
+  z = io.read_npz(maps_path)
+  if "valid_sgcr" not in z:
+    z["valid_sgcr"], z["scores_sgcr"] = z["valid"], z["scores"]
+  z["valid"] = z[which]
+  score_key = {"valid_semantic": "scores_semantic", "valid_raw": "scores_raw"}[which]
+  z["scores"] = np.where(z["valid"], z[score_key], 0.0).astype(np.float32)
+  io.write_npz(maps_path, **z)
 
 
 def _ik(ctx: Context) -> None:
@@ -204,8 +226,7 @@ def _train(ctx: Context) -> None:
 def _eval(ctx: Context) -> None:
   from second_grasp_jax.train import envio, evaluate, video
   names = envio.index_names(ctx.dirs)
-  evaluate.evaluate(ctx.dirs["train"] / "policy",
-                    lambda split: envio.make_env(ctx.cfg, ctx.dirs, split),
+  evaluate.evaluate(ctx.dirs["train"] / "policy", envio.eval_env(ctx.cfg, ctx.dirs),
                     ctx.cfg, ctx.dirs["eval"], categories=names["categories"],
                     intents=names["intents"], render_fn=video.render_rollout)
 

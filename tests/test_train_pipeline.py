@@ -1,0 +1,153 @@
+"""Config presets/overrides, pipeline stage caching (fake stages), the CLI."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from second_grasp_jax import io
+from second_grasp_jax.train import config, pipeline
+
+
+def test_presets_are_valid_and_differ_where_they_should():
+  smoke, gpu = config.default_config("cpu-smoke"), config.default_config("gpu")
+  for cfg in (smoke, gpu):
+    config.validate(cfg)
+    assert cfg.network.policy_obs_key == "state"
+    assert cfg.network.value_obs_key == "privileged_state"
+  assert gpu.ppo.num_envs >= 8192 > smoke.ppo.num_envs
+  assert 16 <= gpu.ppo.unroll_length <= 40
+  assert gpu.ppo.num_timesteps > 1000 * smoke.ppo.num_timesteps
+  with pytest.raises(ValueError, match="preset"):
+    config.default_config("tpu")
+
+
+def test_overrides_apply_and_bad_values_name_the_key():
+  cfg = config.load("cpu-smoke", ["ppo.num_envs=32", "ppo.batch_size=32",
+                                  "guidance.contact_points=valid_raw"])
+  assert cfg.ppo.num_envs == 32 and cfg.guidance.contact_points == "valid_raw"
+  with pytest.raises(ValueError, match="ppo.num_env"):
+    config.load("cpu-smoke", ["ppo.num_env=3"])
+  with pytest.raises(ValueError, match="num_minibatches"):
+    config.load("cpu-smoke", ["ppo.num_envs=24"])
+  with pytest.raises(ValueError, match="contact_points"):
+    config.load("cpu-smoke", ["guidance.contact_points=all"])
+
+
+def test_a_saved_config_json_loads_back(tmp_path):
+  cfg = config.load("gpu", ["seed=7"])
+  from second_grasp_jax import config as cfglib
+  io.write_text(tmp_path / "c.json", cfglib.to_json(cfg))
+  again = config.load(str(tmp_path / "c.json"), ["ppo.learning_rate=1e-4"])
+  assert again.seed == 7 and again.ppo.learning_rate == 1e-4
+  assert again.ppo.num_envs == cfg.ppo.num_envs
+
+
+class FakeStages:
+  """Fast stand-ins that count their calls and write a file each."""
+
+  def __init__(self):
+    self.calls = []
+
+  def __getitem__(self, stage):
+    def fn(ctx):
+      self.calls.append(stage)
+      io.write_json(ctx.dirs[stage] / "out.json", {"stage": stage})
+    return fn
+
+  def fns(self):
+    return {s: self[s] for s in pipeline.STAGES}
+
+
+def test_unchanged_stages_are_skipped_and_changes_rerun_downstream(tmp_path):
+  cfg = config.default_config("cpu-smoke")
+  fake = FakeStages()
+  status = pipeline.run(cfg, tmp_path, stage_fns=fake.fns(), log=lambda m: None)
+  assert fake.calls == list(pipeline.STAGES)
+  assert set(status.values()) == {"ran"}
+  assert (tmp_path / "ik" / cfg.hand / "stamp.json").exists()
+
+  fake.calls.clear()
+  status = pipeline.run(cfg, tmp_path, stage_fns=fake.fns(), log=lambda m: None)
+  assert fake.calls == [] and set(status.values()) == {"cached"}
+
+  # An eval-only change reruns eval only; a PPO change reruns train and eval.
+  cfg2 = config.load("cpu-smoke", ["eval.num_videos=0"])
+  pipeline.run(cfg2, tmp_path, stage_fns=fake.fns(), log=lambda m: None)
+  assert fake.calls == ["eval"]
+  fake.calls.clear()
+  cfg3 = config.load("cpu-smoke", ["eval.num_videos=0", "ppo.learning_rate=1e-3"])
+  pipeline.run(cfg3, tmp_path, stage_fns=fake.fns(), log=lambda m: None)
+  assert fake.calls == ["train", "eval"]
+  fake.calls.clear()
+  # A contact-map choice reruns contact and everything after it.
+  cfg4 = config.load("cpu-smoke", ["eval.num_videos=0", "ppo.learning_rate=1e-3",
+                                   "guidance.contact_points=valid_semantic"])
+  pipeline.run(cfg4, tmp_path, stage_fns=fake.fns(), log=lambda m: None)
+  assert fake.calls == ["contact", "ik", "train", "eval"]
+
+
+def test_until_stops_and_interrupted_stage_reruns(tmp_path):
+  cfg = config.default_config("cpu-smoke")
+  fake = FakeStages()
+  pipeline.run(cfg, tmp_path, until="contact", stage_fns=fake.fns(), log=lambda m: None)
+  assert fake.calls == ["objects", "render", "contact"]
+
+  def crash(ctx):
+    raise KeyboardInterrupt
+  with pytest.raises(KeyboardInterrupt):
+    pipeline.run(cfg, tmp_path, stage_fns={**fake.fns(), "ik": crash},
+                 log=lambda m: None)
+  assert not (tmp_path / "ik" / cfg.hand / "stamp.json").exists()
+  fake.calls.clear()
+  pipeline.run(cfg, tmp_path, stage_fns=fake.fns(), log=lambda m: None)
+  assert fake.calls == ["ik", "train", "eval"]
+  with pytest.raises(ValueError, match="until"):
+    pipeline.run(cfg, tmp_path, until="nope", stage_fns=fake.fns())
+
+
+def test_variant_runs_reuse_matching_stage_folders(tmp_path):
+  cfg = config.default_config("cpu-smoke")
+  fake = FakeStages()
+  pipeline.run(cfg, tmp_path / "main", stage_fns=fake.fns(), log=lambda m: None)
+  fake.calls.clear()
+  variant = config.load("cpu-smoke", ["guidance.contact_reward=False"])
+  status = pipeline.run(variant, tmp_path / "v", stage_fns=fake.fns(),
+                        reuse_from=[tmp_path / "main"], log=lambda m: None)
+  assert status["objects"] == status["render"] == status["ik"] == "reused"
+  assert fake.calls == ["train", "eval"]
+
+
+def test_imported_mesh_folder_enters_the_fingerprint(tmp_path):
+  (tmp_path / "m").mkdir()
+  (tmp_path / "m" / "a.obj").write_text("v 0 0 0\n")
+  cfg = config.load("cpu-smoke", [f"objects.import_dir={tmp_path / 'm'}"])
+  fp1 = pipeline.fingerprints(cfg)["objects"]
+  (tmp_path / "m" / "a.obj").write_text("v 0 0 1\n")
+  assert pipeline.fingerprints(cfg)["objects"] != fp1
+
+
+def test_select_contact_points_swaps_the_point_set(tmp_path):
+  path = tmp_path / "contact_maps.npz"
+  valid = np.array([[1, 0, 0]], bool)
+  sem = np.array([[1, 1, 0]], bool)
+  io.write_npz(path, valid=valid, valid_semantic=sem, valid_raw=np.ones((1, 3), bool),
+               scores=np.ones((1, 3), np.float32),
+               scores_semantic=np.full((1, 3), 0.5, np.float32),
+               scores_raw=np.full((1, 3), 0.2, np.float32))
+  pipeline.select_contact_points(path, "valid_semantic")
+  z = io.read_npz(path)
+  np.testing.assert_array_equal(z["valid"], sem)
+  np.testing.assert_array_equal(z["valid_sgcr"], valid)
+  np.testing.assert_allclose(z["scores"], [[0.5, 0.5, 0.0]])
+
+
+def test_cli_lists_the_stage_six_commands():
+  out = subprocess.run([sys.executable, "-m", "second_grasp_jax.cli", "--help"],
+                       capture_output=True, text=True, check=True).stdout
+  for cmd in ("pipeline", "train", "eval", "ablate"):
+    assert cmd in out
+  out = subprocess.run([sys.executable, "-m", "second_grasp_jax.cli", "pipeline",
+                        "--help"], capture_output=True, text=True, check=True).stdout
+  assert "--until" in out and "--resume" in out and "--set" in out

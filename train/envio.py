@@ -1,0 +1,119 @@
+"""The bridge from a run folder to the envs stage: which env, which rows.
+
+`make_env(cfg, dirs, split)` builds `envs.load(...)` on the run's objects/,
+contact/ and ik/<hand>/ folders, with the config's guidance switches and success
+rule, and keeps only the bank rows (object, intent pairs) of `split` (the
+training env never sees test objects). `eval_env(cfg, dirs)` builds one env with
+every row plus the rows of each split, so evaluation compiles once.
+"""
+
+from __future__ import annotations
+
+import pathlib
+from typing import Any, Mapping
+
+import numpy as np
+
+from second_grasp_jax import config as cfglib
+from second_grasp_jax import io
+
+HAND_ENVS = {"shadow": "ShadowLift", "allegro": "AllegroLift", "leap": "LeapLift"}
+
+
+def env_name(cfg: cfglib.ConfigDict) -> str:
+  if cfg.env.name:
+    return cfg.env.name
+  if cfg.hand not in HAND_ENVS:
+    raise ValueError(f"hand {cfg.hand!r} has no env; hands: {sorted(HAND_ENVS)}")
+  return HAND_ENVS[cfg.hand]
+
+
+def env_overrides(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]
+                  ) -> dict[str, Any]:
+  """Dotted overrides of the env config for this run."""
+  over: dict[str, Any] = {
+      "data.objects_dir": str(dirs["objects"]),
+      "data.contact_dir": str(dirs["contact"]),
+      "data.pseudo_pose_dir": str(dirs["ik"]),
+      "episode_length": int(cfg.ppo.episode_length),
+      "success.radius": float(cfg.eval.success_radius),
+      "success.hold_steps": int(cfg.eval.success_steps),
+  }
+  if not cfg.guidance.pose_reward:
+    over["reward.pose"] = 0.0
+  if not cfg.guidance.contact_reward:
+    over["reward.contact"] = 0.0
+  for item in cfg.env.overrides:
+    key, value = item.split("=", 1)
+    over[key.strip()] = cfglib._parse_value(value.strip())  # same parser as --set
+  return over
+
+
+def object_splits(objects_dir: pathlib.Path) -> list[str]:
+  """Split of each object, in manifest order."""
+  from second_grasp_jax import objects
+  return [o.split for o in objects.load_manifest(objects_dir).objects]
+
+
+def split_rows(bank, splits: list[str], split: str) -> np.ndarray:
+  """Bank rows whose object is in `split` (`(R,)` int32)."""
+  obj = np.asarray(bank.object_index)
+  return np.array([r for r, o in enumerate(obj) if 0 <= o < len(splits)
+                   and splits[o] == split], np.int32)
+
+
+def _load_full(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
+  from second_grasp_jax import envs
+  return envs.load(env_name(cfg), config_overrides=env_overrides(cfg, dirs))
+
+
+def make_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path], split: str):
+  """The env restricted to the rows of `split`.
+
+  Raises:
+    ValueError: when the split has no (object, intent) rows.
+  """
+  from second_grasp_jax import envs
+  env = _load_full(cfg, dirs)
+  rows = split_rows(env.bank, object_splits(pathlib.Path(dirs["objects"])), split)
+  if rows.size == 0:
+    raise ValueError(f"no (object, intent) rows in split {split!r}")
+  if rows.size == env.bank.size:
+    return env
+  return envs.load(env_name(cfg), config=env.config, bank=env.bank.take(rows))
+
+
+def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
+  """`split -> (env, rows)` over one env holding every row."""
+  env = _load_full(cfg, dirs)
+  splits = object_splits(pathlib.Path(dirs["objects"]))
+  return lambda split: (env, split_rows(env.bank, splits, split))
+
+
+def wrap_fn():
+  from second_grasp_jax import envs
+  return envs.wrap_for_brax_training
+
+
+def obs_layout(env) -> dict[str, Any]:
+  layout = getattr(env, "obs_layout", None)
+  return dict(layout) if layout else {}
+
+
+def index_names(dirs: Mapping[str, pathlib.Path]) -> dict[str, dict]:
+  """{"categories": {object index: category}, "intents": {(o, k): part}}."""
+  from second_grasp_jax import objects
+  records = objects.load_manifest(dirs["objects"]).objects
+  categories = {i: r.category for i, r in enumerate(records)}
+  ids = {r.id: i for i, r in enumerate(records)}
+  intents: dict[tuple[int, int], str] = {}
+  manifest = pathlib.Path(dirs["contact"]) / "manifest.json"
+  if manifest.exists():
+    rows = io.read_json(manifest).get("rows", [])
+    counters: dict[int, int] = {}
+    for row in rows:
+      o = ids.get(row.get("object_id"), row.get("object_index", -1))
+      k = row.get("intent_index", counters.get(o, 0))
+      counters[o] = k + 1
+      intents[(int(o), int(k))] = str(row.get("part", f"intent{k}"))
+  return {"categories": categories, "intents": intents}

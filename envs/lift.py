@@ -81,6 +81,7 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       max_points=64,              # contact-map points kept per row
       table_collision="plane",    # "plane" (fast) or "box"
       hand_table_collision=True,
+      wrist_hinge_range=6.2832,   # +-rad; widened so palm-down is not at a limit
       table_friction=1.0,
       object_friction=1.0,
       object_condim=4,
@@ -91,7 +92,9 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       hand_init=dict(
           palm_height=0.22,       # palm centre above the table top (m)
           palm_offset=(0.0, 0.0),  # palm xy offset from the object (m)
-          wrist_rot=(0.0, 0.0, 0.0),  # the three wrist hinge angles
+          # wrist hinge angles (rx, ry, rz); rx = pi turns the hands package's
+          # palm-up zero pose palm-down, fingers along +x
+          wrist_rot=(3.14159265, 0.0, 0.0),
       ),
       action=dict(
           wrist_pos_scale=0.01,   # m per control step
@@ -378,7 +381,10 @@ class LiftEnv:
     yaw = jax.random.uniform(k_yaw, (), minval=-cfg.spawn_yaw_noise,
                              maxval=cfg.spawn_yaw_noise)
     top = 2 * scene_lib.TABLE_HALF[2]
-    obj_pos = jnp.array([0.0, 0.0, top + cfg.spawn_height]).at[:2].set(xy)
+    # origin spawn_height above the top, raised if the object would otherwise
+    # start less than 1 cm above the table
+    spawn_z = top + jnp.maximum(cfg.spawn_height, 0.01 - self._bank.bottom[row])
+    obj_pos = jnp.stack([xy[0], xy[1], spawn_z])
     obj_quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
     qpos = self._qpos0
     qpos = qpos.at[idx.object_qpos:idx.object_qpos + 3].set(obj_pos)
@@ -387,7 +393,12 @@ class LiftEnv:
     ctrl = self._ctrl0.at[idx.wrist_ctrl[:2]].add(xy)
     data = self._data0.replace(qpos=qpos, qvel=jnp.zeros_like(self._data0.qvel),
                                ctrl=ctrl)
-    data = mjx.forward(model, data)
+    # Kinematics is all the observation needs (step runs the full pipeline);
+    # it keeps reset cheap to compile. MuJoCo Warp gets the full forward.
+    if cfg.impl == "jax":
+      data = mjx.kinematics(model, data)
+    else:
+      data = mjx.forward(model, data)
     goal = jnp.array([xy[0], xy[1], top + cfg.goal_height])
     n_fingers = len(idx.finger_ctrl)
     info = {
@@ -401,7 +412,7 @@ class LiftEnv:
         "success": jnp.zeros(()),
         "success_latched": jnp.zeros(()),
         "sad": jnp.zeros(()),
-        "sad_at_success": jnp.full((), -1.0),  # -1: no success yet
+        "sad_at_success": jnp.full((), -1.0, jnp.float32),  # -1: none yet
         "theta": qpos[idx.finger_qpos],
         "theta_at_success": jnp.zeros(n_fingers),
         "last_action": jnp.zeros(self.action_size),
@@ -615,7 +626,8 @@ class LiftEnv:
     info["nan_resets"] = info["nan_resets"] + bad.astype(jnp.float32)
     for k in ("t", "hold_steps", "success", "success_latched"):
       info[k] = sel(jnp.zeros_like(info[k]), info[k])
-    info["sad_at_success"] = sel(jnp.full((), -1.0), info["sad_at_success"])
+    info["sad_at_success"] = sel(jnp.full((), -1.0, jnp.float32),
+                                 info["sad_at_success"])
     info["sad"] = sel(jnp.zeros(()), jnp.nan_to_num(info["sad"]))
     info["theta"] = sel(info["qpos0"][idx.finger_qpos], jnp.nan_to_num(info["theta"]))
     return data, info

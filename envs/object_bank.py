@@ -43,6 +43,7 @@ class ObjectBank:
     inertia_diag: (K, 3) principal moments about the COM.
     inertia_quat: (K, 4) principal frame in the object frame.
     invweight: (K, 2) MuJoCo's body_invweight0 for the free object (1/m, rot).
+    dof_invweight: (K, 2) MuJoCo's dof_invweight0 of its free joint (trans, rot).
     contact_points: (K, N, 3) refined contact-map points, object frame.
     contact_valid: (K, N) 1 where a point is real.
     region: (K, 9) contact-region summary in the object frame: centroid (3),
@@ -65,6 +66,7 @@ class ObjectBank:
   inertia_diag: jax.Array
   inertia_quat: jax.Array
   invweight: jax.Array
+  dof_invweight: jax.Array
   contact_points: jax.Array
   contact_valid: jax.Array
   region: jax.Array
@@ -183,6 +185,22 @@ def free_body_invweight(mass: float, inertia_diag: np.ndarray) -> np.ndarray:
   return np.array([1.0 / mass, np.mean(1.0 / np.asarray(inertia_diag))])
 
 
+def free_joint_dof_invweight(mass: float, com: np.ndarray,
+                             inertia: np.ndarray) -> np.ndarray:
+  """MuJoCo's dof_invweight0 of a free joint at the body origin (2,): the mean
+  diagonal of the translational and of the rotational block of M^-1, where the
+  COM sits at `com` and `inertia` (3, 3) is about the COM (body frame)."""
+  c = np.asarray(com, np.float64)
+  cx = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
+  m6 = np.zeros((6, 6))
+  m6[:3, :3] = mass * np.eye(3)
+  m6[:3, 3:] = -mass * cx
+  m6[3:, :3] = mass * cx
+  m6[3:, 3:] = np.asarray(inertia, np.float64) - mass * cx @ cx
+  inv = np.diag(np.linalg.inv(m6))
+  return np.array([inv[:3].mean(), inv[3:].mean()])
+
+
 def _pad_boxes(center, quat, half, max_boxes: int, name: str):
   """Keeps the `max_boxes` largest boxes and parks the rest inside box 0."""
   center = np.asarray(center, np.float64).reshape(-1, 3)
@@ -232,6 +250,7 @@ def _stack(rows: Sequence[Mapping[str, np.ndarray]]) -> ObjectBank:
       box_half=col("box_half"), box_valid=col("box_valid"), mass=col("mass"),
       com=col("com"), inertia_diag=col("inertia_diag"),
       inertia_quat=col("inertia_quat"), invweight=col("invweight"),
+      dof_invweight=col("dof_invweight"),
       contact_points=col("contact_points"), contact_valid=col("contact_valid"),
       region=col("region"), pseudo_h=col("pseudo_h"),
       fingertip_targets=col("fingertip_targets"), geo=col("geo"),
@@ -285,6 +304,7 @@ def make_row(name: str, collision: Mapping[str, Any], points: np.ndarray,
       box_center=c, box_quat=q, box_half=h, box_valid=v, mass=np.float64(mass),
       com=com, inertia_diag=diag, inertia_quat=iquat,
       invweight=free_body_invweight(mass, diag),
+      dof_invweight=free_joint_dof_invweight(mass, com, inertia),
       contact_points=np.asarray(points, np.float64),
       contact_valid=np.asarray(valid, np.float64),
       region=region_summary(points, valid),
@@ -304,20 +324,22 @@ def synthetic(num_objects: int, max_boxes: int, nq_hand: int, num_fingers: int,
               num_points: int = 32, seed: int = 0) -> ObjectBank:
   """A bank of random box/capsule-like objects (tests and benchmarks).
 
-  Even rows are single boxes or stacks of boxes, odd rows "capsules" (a long box
-  with two end boxes). Sizes 2-6 cm; contact points on the top of box 0; the
+  Even rows are stacks of 1..P boxes, odd rows "capsules" (bars of 1..P boxes
+  along x). Box half-sizes 1.5-4 cm, objects at most 16 cm long; contact points on the top of box 0; the
   pseudo pose is zeros with the wrist 10 cm above the object.
   """
   rng = np.random.default_rng(seed)
   rows = []
   for k in range(num_objects):
     n = int(rng.integers(1, max_boxes + 1))
-    half = rng.uniform(0.015, 0.045, size=(n, 3))
+    half = rng.uniform(0.015, 0.04, size=(n, 3))
     center = np.zeros((n, 3))
-    if k % 2:  # capsule-like: a bar along x with caps
+    if k % 2:  # capsule-like: a bar along x with caps, at most 16 cm long
       half[:, 1:] = half[:1, 1:]
-      center[:, 0] = np.linspace(-1, 1, n) * half[0, 0] if n > 1 else 0.0
-    else:      # a stack along z
+      half[:, 0] = np.minimum(half[:, 0], 0.08 / n + 0.01)
+      center[:, 0] = np.linspace(-1, 1, n) * (0.08 - half[0, 0]) if n > 1 else 0.0
+    else:      # a stack along z, at most 16 cm tall
+      half[:, 2] = np.minimum(half[:, 2], 0.08 / n)
       center[:, 2] = np.cumsum(np.concatenate([[0], half[:-1, 2] + half[1:, 2]]))
       center[:, 2] -= center[:, 2].mean()
     yaw = rng.uniform(-np.pi, np.pi, size=n) * (k % 3 == 0)
@@ -431,7 +453,7 @@ def write_object(model, bank: ObjectBank, row: jax.Array, geom_ids: np.ndarray,
       "body_iquat": model.body_iquat.at[body_id].set(bank.inertia_quat[row]),
       "body_invweight0": model.body_invweight0.at[body_id].set(inv),
       "dof_invweight0": model.dof_invweight0.at[dof_adr:dof_adr + 6].set(
-          jnp.repeat(inv, 3)),
+          jnp.repeat(bank.dof_invweight[row], 3)),
   }
   aabb = getattr(model, "geom_aabb", None)
   if aabb is not None and aabb.ndim == 2 and aabb.shape[-1] == 6:

@@ -63,8 +63,17 @@ class SceneIndex:
   goal_site: int
 
 
-def _configure_hand(spec: mujoco.MjSpec, hand_table: bool) -> None:
-  """Sets the hand's collision bits and gravity compensation in place."""
+def _configure_hand(spec: mujoco.MjSpec, hand: hand_lib.HandInfo,
+                    hinge_range: float) -> None:
+  """Sets the hand's collision bits, gravity compensation and wrist hinge range
+  (in place)."""
+  for name in hand.wrist_joints[3:]:
+    joint = spec.joint(name)
+    joint.range = [-hinge_range, hinge_range]
+    for act in spec.actuators:
+      if act.target == name:
+        act.ctrlrange = [-hinge_range, hinge_range]
+        act.inheritrange = 0.0
   for geom in spec.geoms:
     if geom.contype == 0 and geom.conaffinity == 0:
       continue
@@ -72,7 +81,6 @@ def _configure_hand(spec: mujoco.MjSpec, hand_table: bool) -> None:
     geom.conaffinity = 0
     geom.condim = 3
     geom.priority = 0
-  del hand_table  # the table's conaffinity decides hand-table contacts
   for body in spec.bodies:
     if body.name != "world":
       body.gravcomp = 1.0  # a floating servoed hand: no sag, as in the peers
@@ -142,7 +150,7 @@ def build(hand: hand_lib.HandInfo, config) -> tuple[mujoco.MjModel, SceneIndex]:
 
   # Hand: attached at the world origin; its wrist joints place it.
   hand_spec = hand.spec.copy()
-  _configure_hand(hand_spec, config.hand_table_collision)
+  _configure_hand(hand_spec, hand, config.wrist_hinge_range)
   frame = world.add_frame()
   with warnings.catch_warnings():
     warnings.simplefilter("ignore")

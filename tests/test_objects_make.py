@@ -112,3 +112,19 @@ def test_cli_make(tmp_path, capsys):
   assert rc == 0
   assert "2 objects" in capsys.readouterr().out
   assert len(dataset.load_manifest(tmp_path).objects) == 2
+
+
+def test_failed_draw_is_redrawn_deterministically(tmp_path, monkeypatch):
+  real = cats.generate
+  first = dataset.instance_seed(0, "can", 0)
+
+  def flaky(category, seed):
+    if seed == first:
+      raise cats.S.ShapeError("union has 2 disconnected bodies")
+    return real(category, seed)
+
+  monkeypatch.setattr(cats, "generate", flaky)
+  m = dataset.load_manifest(dataset.make_dataset(tmp_path, 1, categories=["can"],
+                                                 config_overrides={"collision.method": "hull"}))
+  (o,) = m.objects
+  assert o.seed == dataset.instance_seed(first, "can", 1) and m.skipped == []

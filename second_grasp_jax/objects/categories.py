@@ -112,12 +112,14 @@ def knife(rng):
   hl, hw, ht = _u(rng, 0.09, 0.13), _u(rng, 0.018, 0.025), _u(rng, 0.012, 0.018)
   bl, bw, bt = _u(rng, 0.1, 0.2), _u(rng, 0.018, 0.035), _u(rng, 0.0018, 0.003)
   handle = S.rounded_box([ht, hw, hl], 0.45 * ht, [0, 0, hl / 2])
-  z0 = hl - 0.01
+  # Outline in (y, z): a narrow tang inside the handle (never flush with its
+  # sides), then a straight spine at +y and a curved edge rising to the tip.
+  z0, zb, tang = hl - 0.012, hl + 0.004, 0.6 * hw
   tip = np.linspace(0, 1, 8)
-  # Outline in (y, z): straight spine at +y, curved edge rising to the tip.
-  edge = [(bw / 2 - bw * np.sqrt(1 - s ** 2) if s < 1 else bw / 2, z0 + bl * (0.6 + 0.4 * s))
+  edge = [(bw / 2 - bw * np.sqrt(1 - s ** 2) if s < 1 else bw / 2, zb + bl * (0.6 + 0.4 * s))
           for s in tip]
-  outline = [(bw / 2, z0), (bw / 2, z0 + bl)] + edge[::-1][1:] + [(-bw / 2, z0)]
+  outline = ([(tang / 2, z0), (tang / 2, hl + 0.001), (bw / 2, zb), (bw / 2, zb + bl)]
+             + edge[::-1][1:] + [(-bw / 2, zb), (-tang / 2, hl + 0.001), (-tang / 2, z0)])
   blade = S.extrude(outline, bt, axis="x")
   params = dict(handle_length=hl, handle_width=hw, blade_length=bl, blade_width=bw,
                 blade_thickness=bt)
@@ -129,13 +131,13 @@ def pan(rng):
   wall = _u(rng, 0.003, 0.005)
   body = S.revolve([(0, 0), (r - 0.01, 0), (r, 0.01), (r, depth), (r - wall, depth),
                     (r - wall, 0.01 + wall * 0.5), (r - 0.01, wall), (0, wall)])
-  hl, hr = _u(rng, 0.12, 0.18), _u(rng, 0.005, 0.007)
+  hl, hr = _u(rng, 0.12, 0.18), _u(rng, 0.0055, 0.0075)
   za = min(depth * 0.6, depth - hr - 0.002)
   za = max(za, 0.01 + hr + 0.001)
   rise = hl * np.tan(np.radians(_u(rng, 5, 15)))
   path = S.bezier([r - wall / 2, 0, za], [r + 0.3 * hl, 0, za], [r + 0.6 * hl, 0, za + rise],
                   [r + hl, 0, za + rise], 20)
-  handle = S.tube(path, hr, aspect=_u(rng, 1.2, 1.6))
+  handle = S.tube(path, hr, aspect=_u(rng, 1.5, 1.9))  # flat: wider than tall
   params = dict(radius=r, depth=depth, wall=wall, handle_length=hl, handle_radius=hr)
   return [("body", body), ("handle", handle)], [], params
 

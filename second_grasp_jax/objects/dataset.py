@@ -29,13 +29,15 @@ from second_grasp_jax import io
 from second_grasp_jax.config import ConfigDict, apply_overrides, locked
 from second_grasp_jax.objects import categories as cats
 from second_grasp_jax.objects import collision as coll
+from second_grasp_jax.objects.shapes import ShapeError
 from second_grasp_jax.progress import progress, warn
 
 FORMAT = "second-grasp-objects/1"
 SPLITS = ("train", "test_seen", "test_unseen")
 # Bump when generated geometry changes, so stale objects are rebuilt on resume.
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 PAPER_SCALES = (0.06, 0.08, 0.10, 0.12, 0.15)
+GENERATE_ATTEMPTS = 3
 
 
 def default_config() -> ConfigDict:
@@ -266,7 +268,17 @@ def _scale_of(mesh: trimesh.Trimesh) -> float:
 
 def _make_one(out: pathlib.Path, object_id: str, category: str, obj_seed: int, split: str,
               fingerprint: str, cfg: ConfigDict) -> ObjectRecord:
-  lm, params = cats.generate(category, obj_seed)
+  for attempt in range(GENERATE_ATTEMPTS):
+    # A rare draw can give a non-manifold union: redraw deterministically.
+    seed_used = obj_seed if attempt == 0 else instance_seed(obj_seed, category, attempt)
+    try:
+      lm, params = cats.generate(category, seed_used)
+      break
+    except ShapeError as e:
+      if attempt == GENERATE_ATTEMPTS - 1:
+        raise
+      warn(f"{object_id}: seed {seed_used}: {e}; redrawing")
+  obj_seed = seed_used
   mesh = lm.to_trimesh()
   return _write_object(
       out, object_id, mesh, lm.face_part, cfg, category=category, split=split,

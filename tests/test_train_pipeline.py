@@ -151,3 +151,26 @@ def test_cli_lists_the_stage_six_commands():
   out = subprocess.run([sys.executable, "-m", "second_grasp_jax.cli", "pipeline",
                         "--help"], capture_output=True, text=True, check=True).stdout
   assert "--until" in out and "--resume" in out and "--set" in out
+
+
+def test_ablation_runs_each_variant_and_writes_the_table(tmp_path):
+  from second_grasp_jax.train import ablate
+
+  def fake_eval(ctx):
+    gsr = 0.5 + 0.1 * ctx.cfg.guidance.pose_reward + 0.2 * ctx.cfg.guidance.contact_reward
+    split = {"overall": {"gsr": {"value": gsr}, "sd": {"value": 1.0}}}
+    io.write_json(ctx.dirs["eval"] / "eval.json",
+                  {"splits": {"test_seen": split, "test_unseen": split}})
+
+  fake = FakeStages()
+  cfg = config.default_config("cpu-smoke")
+  md = ablate.run(cfg, tmp_path, stage_fns={**fake.fns(), "eval": fake_eval})
+  lines = [l for l in md.splitlines() if l.startswith("| ")][1:]
+  assert [l.split("|")[1].strip() for l in lines] == list(cfg.ablate.variants)
+  assert "| task_only | ✗ | ✗ | ✗ | 50.00 |" in md
+  assert "| sgcr | ✓ | ✓ | ✓ | 80.00 |" in md
+  assert (tmp_path / "eval" / "ablation.md").exists()
+  # Objects and renders are computed once and shared by every variant.
+  assert fake.calls.count("objects") == 1 and fake.calls.count("render") == 1
+  with pytest.raises(ValueError, match="variant"):
+    ablate.variant_config(cfg, "nope")

@@ -1,0 +1,53 @@
+"""`second-grasp eval`: the run's exported policy on its splits or on user meshes."""
+
+from __future__ import annotations
+
+import pathlib
+
+from second_grasp_jax import io
+
+
+def _config(config_arg: str, run_dir: pathlib.Path, overrides):
+  from second_grasp_jax.train import config
+  saved = run_dir / "config.json"
+  # The run's own config (what the policy was trained with) wins over a preset.
+  return config.load(str(saved) if saved.exists() else config_arg, overrides)
+
+
+def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = None
+        ) -> int:
+  """Evaluates `<run_dir>/train/policy`; returns the exit code."""
+  from second_grasp_jax.train import envio, evaluate, pipeline, video
+  run_dir = pathlib.Path(run_dir)
+  cfg = _config(config_arg, run_dir, overrides)
+  policy_dir = run_dir / "train" / "policy"
+  if not (policy_dir / "policy.json").exists():
+    print(f"no exported policy in {policy_dir}; run `make train` first")
+    return 1
+  if objects_dir is None:
+    dirs = {s: pipeline.stage_dir(run_dir, s, cfg) for s in pipeline.STAGES}
+    out_dir = dirs["eval"]
+    splits = tuple(cfg.eval.splits)
+  else:
+    from second_grasp_jax import config as cfglib
+    src = pathlib.Path(objects_dir).resolve()
+    ucfg = cfglib.apply_overrides(cfg, {"objects.import_dir": str(src)})
+    fp = pipeline.fingerprints(ucfg)["objects"][:8]
+    user_dir = run_dir / "user" / f"{src.name}-{fp}"
+    # Import, render, contact maps and pseudo poses for the user's meshes.
+    pipeline.run(ucfg, user_dir, until="ik")
+    dirs = {s: pipeline.stage_dir(user_dir, s, ucfg) for s in pipeline.STAGES}
+    out_dir = dirs["eval"]
+    splits = tuple(sorted(set(envio.object_splits(dirs["objects"]))))
+    cfg = ucfg
+  names = envio.index_names(dirs)
+  report = evaluate.evaluate(policy_dir, envio.eval_env(cfg, dirs), cfg, out_dir,
+                             categories=names["categories"], intents=names["intents"],
+                             splits=splits, render_fn=video.render_rollout)
+  for split, s in report["splits"].items():
+    o = s["overall"]
+    print(f"{split}: GSR {100 * o['gsr']['value']:.1f} % "
+          f"(latched {100 * o['gsr_latched']['value']:.1f} %), "
+          f"ISR {100 * o['isr']['value']:.1f} %, episodes {o['episodes']}")
+  print(f"wrote {out_dir / 'eval.json'} and {out_dir / 'eval.md'}")
+  return 0 if report["splits"] else 1

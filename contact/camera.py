@@ -163,7 +163,8 @@ def _backproject_pixels(xp, uv, z, K, cam_to_world):
   x = (uv[..., 0] - cx) / fx * z
   y = (uv[..., 1] - cy) / fy * z
   p_cam = xp.stack([x, y, z], -1)
-  return p_cam @ cam_to_world[:3, :3].T + cam_to_world[:3, 3]
+  # einsum, not @: NumPy's small BLAS products oversubscribe a busy CPU.
+  return xp.einsum("...j,ij->...i", p_cam, cam_to_world[:3, :3]) + cam_to_world[:3, 3]
 
 
 def _backproject(xp, depth, K, cam_to_world):
@@ -173,7 +174,8 @@ def _backproject(xp, depth, K, cam_to_world):
 
 
 def _project(xp, points, K, world_to_cam):
-  p_cam = points @ world_to_cam[:3, :3].T + world_to_cam[:3, 3]
+  p_cam = (xp.einsum("...j,ij->...i", points, world_to_cam[:3, :3])
+           + world_to_cam[:3, 3])
   z = p_cam[..., 2]
   safe_z = xp.where(xp.abs(z) > 1e-12, z, 1e-12)
   u = K[0, 0] * p_cam[..., 0] / safe_z + K[0, 2]

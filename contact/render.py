@@ -109,28 +109,39 @@ def render_views(mesh: trimesh.Trimesh, face_part: np.ndarray | None = None,
   albedo = object_color(object_id, cfg.color)
   background = np.asarray(cfg.background, np.float64) / 255.0
   face_normals = np.asarray(mesh.face_normals, np.float64)
+  vertex0 = np.asarray(mesh.triangles[:, 0], np.float64)
   part_lut = (np.asarray(face_part, np.int32) if face_part is not None
               else np.full(len(mesh.faces), -1, np.int32))
 
   v, u = np.mgrid[0:H, 0:W]
+  # Every view shares the intrinsics: unit ray directions in the camera frame
+  # once, rotated per view (rotations keep them unit).
+  K = cams.K[0].astype(np.float64)
+  rays_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1],
+                       np.ones((H, W))], -1).reshape(-1, 3)
+  rays_cam /= np.linalg.norm(rays_cam, axis=1, keepdims=True)
   out = {k: [] for k in ("rgb", "depth", "mask", "face_index", "part_id")}
   for i in range(n_views):
-    K = cams.K[i].astype(np.float64)
     c2w = cams.cam_to_world[i].astype(np.float64)
-    rays_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1],
-                         np.ones((H, W))], -1).reshape(-1, 3)
-    directions = rays_cam @ c2w[:3, :3].T
-    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    # einsum, not @: small BLAS products oversubscribe threads on a busy CPU.
+    directions = np.einsum("nj,ij->ni", rays_cam, c2w[:3, :3])
     origins = np.broadcast_to(c2w[:3, 3], directions.shape)
-    tri, ray, loc = intersector.intersects_id(origins, directions,
-                                              multiple_hits=False,
-                                              return_locations=True)
-    face_index = np.full(H * W, -1, np.int32)
+    # First hit per ray (Embree), then the exact distance along the ray to the
+    # hit face's plane, from which the camera z follows.
+    face_index = np.asarray(intersector.intersects_first(origins, directions),
+                            np.int64)
+    hit_rays = np.flatnonzero(face_index >= 0)
+    f = face_index[hit_rays]
+    n_f = face_normals[f]
+    t_hit = (((vertex0[f] - c2w[:3, 3]) * n_f).sum(1)
+             / np.where(np.abs((directions[hit_rays] * n_f).sum(1)) > 1e-12,
+                        (directions[hit_rays] * n_f).sum(1), 1e-12))
     depth = np.zeros(H * W, np.float64)
-    face_index[ray] = tri
-    # Camera z of the hit, from the exact hit point.
-    depth[ray] = (loc - c2w[:3, 3]) @ c2w[:3, 2]
-    hit = face_index >= 0
+    depth[hit_rays] = t_hit * np.einsum("nj,j->n", directions[hit_rays], c2w[:3, 2])
+    face_index = face_index.astype(np.int32)
+    hit = (face_index >= 0) & (depth > 0)
+    face_index[~hit] = -1
+    depth[~hit] = 0.0
 
     # Shading: two directional lights fixed to the camera (key from the upper
     # left, fill from the right) and ambient; two-sided normals.
@@ -141,7 +152,8 @@ def render_views(mesh: trimesh.Trimesh, face_part: np.ndarray | None = None,
     key = c2w[:3, :3] @ _unit([-0.5, -0.7, -0.6])
     fill = c2w[:3, :3] @ _unit([0.7, -0.2, -0.7])
     shade = (cfg.ambient + (1 - cfg.ambient) *
-             (0.85 * np.clip(n @ key, 0, None) + 0.35 * np.clip(n @ fill, 0, None)))
+             (0.85 * np.clip(np.einsum("nj,j->n", n, key), 0, None)
+              + 0.35 * np.clip(np.einsum("nj,j->n", n, fill), 0, None)))
     rgb[hit] = np.clip(albedo[None] * shade[:, None], 0, 1)
     out["rgb"].append(np.round(rgb.reshape(H, W, 3) * 255).astype(np.uint8))
     out["depth"].append(depth.reshape(H, W).astype(np.float32))

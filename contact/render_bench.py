@@ -39,7 +39,9 @@ def _cpu_model() -> str:
 def _hardware() -> dict:
   import os
   info = {"cpu": _cpu_model(), "cpu_count": os.cpu_count(),
-          "python": platform.python_version()}
+          "python": platform.python_version(),
+          # Other jobs share the CPU: the 1-minute load says how busy it was.
+          "load_average_1min_at_end": os.getloadavg()[0]}
   try:
     import jax
     info["jax_devices"] = [str(d) for d in jax.devices()]
@@ -125,7 +127,9 @@ def _markdown(result: dict) -> str:
   lines = ["# Renders, geometric proposals and masks", "",
            f"Command: `{result['command']}`  ",
            f"Machine: {hw['cpu']} ({hw['cpu_count']} cores), single process; "
-           f"jax devices {hw['jax_devices']} (not used by this stage).", "",
+           f"jax devices {hw['jax_devices']} (not used by this stage); "
+           f"1-minute load average at the end {hw['load_average_1min_at_end']:.1f} "
+           "(other jobs were sharing the CPU).", "",
            "| resolution | objects | render 4 views (s/obj) | geometric proposer "
            "(s/obj) | GrabCut masks (s/obj) | 1,000 objects, render (s, extrapolated)"
            " | 1,000 objects, all (s, extrapolated) | part IoU (mean best) |",

@@ -114,10 +114,27 @@ def test_coacd_collision_respects_caps_and_caches(cfg, tmp_path, monkeypatch):
   _check_arrays(fallback, cfg)
 
 
-def test_more_pieces_than_cap_are_merged(cfg):
-  pieces = [np.random.default_rng(i).normal(size=(20, 3)) * 0.01 + i * 0.05 for i in range(11)]
+def test_more_pieces_than_cap_merge_neighbours_first(cfg):
+  # 11 unit cubes on a line; pairs (0, 1), (4, 5), (7, 8) nearly touch.
+  gaps = [0.001 if i in (0, 4, 7) else 0.05 for i in range(10)]
+  x0 = np.concatenate([[0.0], np.cumsum(np.array(gaps) + 0.01)])
+  corners = np.array(list(np.ndindex(2, 2, 2)), float) * 0.01
+  pieces = [corners + [x, 0, 0] for x in x0]
   merged = coll._merge_extra(pieces, 8)
-  assert len(merged) == 8 and sum(len(p) for p in merged) == 220
+  spans = sorted((round(p[:, 0].min(), 4), round(p[:, 0].max(), 4)) for p in merged)
+  groups = [[0, 1], [2], [3], [4, 5], [6], [7, 8], [9], [10]]
+  expected = sorted((round(x0[g[0]], 4), round(x0[g[-1]] + 0.01, 4)) for g in groups)
+  assert spans == expected
   with pytest.raises(ValueError, match="collision.method"):
     coll.convex_pieces(trimesh.creation.box(), None,
                        dataset.apply_overrides(cfg, {"collision.method": "vhacd"}).collision)
+
+
+def test_flat_piece_gets_a_minimum_box(cfg):
+  square = np.array([[0, 0, 0], [0.02, 0, 0], [0.02, 0.02, 0], [0, 0.02, 0]], float)
+  mesh = trimesh.creation.box(extents=(0.02, 0.02, 0.01))
+  arrays, method = coll.build_collision(mesh, None, cfg.collision, cfg.mass,
+                                        pieces=[square])
+  assert method == "source_pieces"
+  assert arrays["box_half"][0].min() == pytest.approx(cfg.collision.min_box_half)
+  np.testing.assert_allclose(np.sort(arrays["box_half"][0])[1:], 0.01, atol=1e-7)

@@ -167,5 +167,9 @@ def test_dexgraspnet_layout(tmp_path):
   assert mesh.is_watertight
   s = 0.08 / (np.linalg.norm([3, 3, 2]) / 2)
   np.testing.assert_allclose(mesh.volume, (8 + 8 - 1 * 1 * 2) * s ** 3, rtol=1e-4)
+  # Its convex pieces are the collision pieces (no CoACD): two boxes of side 2 s.
+  c = o.collision()
+  assert o.collision_method == "source_pieces" and c["piece_nverts"].tolist()[:3] == [8, 8, 0]
+  np.testing.assert_allclose(c["box_half"][:2], s, rtol=1e-5)
   manifest = json.loads(path.read_text())
   assert manifest["skipped"] == [] and manifest["kind"] == "import"

@@ -6,6 +6,11 @@ the convex hull of each labelled part as a cheap fallback) is reduced to at most
 `max_piece_verts` vertices and boxed by its minimum-volume oriented box.
 Mass, centre of mass and inertia come from the watertight mesh and a density.
 
+DexGraspNet meshes ship their CoACD pieces: those are used directly
+("source_pieces"). More pieces than `max_pieces` are merged greedily, the pair
+adding the least hull volume first. Flat pieces get a box half-size of at least
+`min_box_half`.
+
 `collision.npz` (P = config `max_pieces`, V = `max_piece_verts`, padded):
   piece_verts (P, V, 3) float32, piece_nverts (P,) int32 (0 = padding),
   box_center (P, 3), box_quat (P, 4) (w, x, y, z), box_half (P, 3),
@@ -101,9 +106,12 @@ def oriented_box(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
   """
   points = np.asarray(points, np.float64)
   try:
-    to_origin, extents = trimesh.bounds.oriented_bounds(points)
+    with np.errstate(invalid="ignore", divide="ignore"):  # flat pieces: 0-volume hull
+      to_origin, extents = trimesh.bounds.oriented_bounds(points)
     box_to_obj = np.linalg.inv(to_origin)
-  except Exception:  # degenerate (flat) piece: axis-aligned box
+    if not (np.all(np.isfinite(box_to_obj)) and np.all(np.isfinite(extents))):
+      raise ValueError("non-finite oriented box")
+  except Exception:  # degenerate piece: axis-aligned box
     lo, hi = points.min(axis=0), points.max(axis=0)
     return (lo + hi) / 2, np.array([1.0, 0, 0, 0]), (hi - lo) / 2
   rot = box_to_obj[:3, :3]
@@ -197,20 +205,46 @@ def convex_pieces(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Conf
   return pieces, "coacd"
 
 
+def _hull_volume(points: np.ndarray) -> float:
+  try:
+    return float(ConvexHull(points).volume)
+  except (QhullError, ValueError):
+    return 0.0
+
+
 def _merge_extra(pieces: list[np.ndarray], max_pieces: int) -> list[np.ndarray]:
-  """Merges the smallest pieces into one hull until at most `max_pieces` remain."""
+  """Greedily merges pieces until at most `max_pieces` remain.
+
+  Each step merges the pair whose joint convex hull adds the least volume over
+  their own hulls (the piece merge CoACD itself uses), so neighbours merge first.
+  """
+  pieces = [hull_vertices(p) for p in pieces]
   if len(pieces) <= max_pieces:
     return pieces
-  sizes = [np.prod(np.ptp(p, axis=0) + 1e-9) for p in pieces]
-  order = np.argsort(sizes)[::-1]
-  keep = [pieces[i] for i in order[:max_pieces - 1]]
-  rest = np.concatenate([pieces[i] for i in order[max_pieces - 1:]])
-  return keep + [rest]
+  vols = [_hull_volume(p) for p in pieces]
+  cost = {}
+  for i in range(len(pieces)):
+    for j in range(i + 1, len(pieces)):
+      cost[i, j] = _hull_volume(np.concatenate([pieces[i], pieces[j]])) - vols[i] - vols[j]
+  alive = set(range(len(pieces)))
+  while len(alive) > max_pieces:
+    i, j = min(cost, key=lambda k: (cost[k], k))
+    merged = hull_vertices(np.concatenate([pieces[i], pieces[j]]))
+    k = len(pieces)
+    pieces.append(merged)
+    vols.append(_hull_volume(merged))
+    alive -= {i, j}
+    cost = {key: c for key, c in cost.items() if not {i, j} & set(key)}
+    for m in sorted(alive):
+      cost[m, k] = _hull_volume(np.concatenate([pieces[m], merged])) - vols[m] - vols[k]
+    alive.add(k)
+  return [pieces[i] for i in sorted(alive)]
 
 
 def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: ConfigDict,
                     mass_cfg: ConfigDict, cache_dir: pathlib.Path | None = None,
-                    name: str = "mesh") -> tuple[dict[str, np.ndarray], str]:
+                    name: str = "mesh", pieces: list[np.ndarray] | None = None
+                    ) -> tuple[dict[str, np.ndarray], str]:
   """All `collision.npz` arrays for one object (see the module docstring).
 
   Args:
@@ -219,11 +253,16 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
     cfg: the `collision` config section. mass_cfg: the `mass` section.
     cache_dir: where CoACD results are cached (None: no cache).
     name: the object's name for warnings.
+    pieces: precomputed convex pieces (`(Vi, 3)` each, object frame), e.g. the
+      CoACD pieces shipped with DexGraspNet; None: decompose per `cfg.method`.
 
   Returns:
     (arrays, method): the arrays and the decomposition method that was used.
   """
-  pieces, method = convex_pieces(mesh, face_part, cfg, cache_dir, name)
+  if pieces is not None and len(pieces) > 0:
+    method = "source_pieces"
+  else:
+    pieces, method = convex_pieces(mesh, face_part, cfg, cache_dir, name)
   pieces = _merge_extra(pieces, cfg.max_pieces)
   p_max, v_max = cfg.max_pieces, cfg.max_piece_verts
   piece_verts = np.zeros((p_max, v_max, 3), np.float32)
@@ -236,7 +275,8 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
     piece_verts[i, :len(verts)] = verts
     piece_nverts[i] = len(verts)
     c, q, h = oriented_box(verts)
-    box_center[i], box_quat[i], box_half[i] = c, q, h
+    # A flat piece still gets a proper box (a zero half-size reads as padding).
+    box_center[i], box_quat[i], box_half[i] = c, q, np.maximum(h, cfg.min_box_half)
   arrays = dict(piece_verts=piece_verts, piece_nverts=piece_nverts, box_center=box_center,
                 box_quat=box_quat, box_half=box_half)
   arrays.update(mass_properties(mesh, mass_cfg.density, mass_cfg.min_mass, mass_cfg.max_mass))

@@ -35,7 +35,7 @@ from second_grasp_jax.progress import progress, warn
 FORMAT = "second-grasp-objects/1"
 SPLITS = ("train", "test_seen", "test_unseen")
 # Bump when generated geometry changes, so stale objects are rebuilt on resume.
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 PAPER_SCALES = (0.06, 0.08, 0.10, 0.12, 0.15)
 GENERATE_ATTEMPTS = 3
 
@@ -52,6 +52,7 @@ def default_config() -> ConfigDict:
           threshold=0.08, preprocess_mode="off", preprocess_resolution=30,
           resolution=1000, mcts_nodes=10, mcts_iterations=40, mcts_max_depth=2,
           seed=0,
+          min_box_half=0.0005,  # m: flat pieces get at least this box half-size
           cache_dir="",  # CoACD cache; "" = <out>/.cache/coacd (share one across runs)
       ),
       mass=dict(density=500.0, min_mass=0.02, max_mass=1.5),  # kg/m^3, kg
@@ -65,6 +66,9 @@ def default_config() -> ConfigDict:
           max_faces=20000,  # decimate above this
           mm_extent=10.0,  # an extent above this (file units) is taken as millimetres
           require_watertight=False,  # False: keep open meshes (mass from the hull)
+          # DexGraspNet's decomposed.obj already holds CoACD pieces: use them as
+          # the collision pieces (merged down to max_pieces) instead of re-running.
+          use_source_pieces=True,
       ),
   ))
 
@@ -213,13 +217,14 @@ def _existing_record(obj_dir: pathlib.Path, fingerprint: str) -> ObjectRecord | 
 
 
 def _write_object(out: pathlib.Path, object_id: str, mesh: trimesh.Trimesh,
-                  face_part: np.ndarray, cfg: ConfigDict, **fields) -> ObjectRecord:
+                  face_part: np.ndarray, cfg: ConfigDict, pieces=None,
+                  **fields) -> ObjectRecord:
   """Writes mesh, labels and collision of one object, then its record.json."""
   obj_dir = out / object_id
   obj_dir.mkdir(parents=True, exist_ok=True)
   cache_dir = pathlib.Path(cfg.collision.cache_dir or out / ".cache" / "coacd")
   arrays, method = coll.build_collision(mesh, face_part, cfg.collision, cfg.mass,
-                                        cache_dir=cache_dir, name=object_id)
+                                        cache_dir=cache_dir, name=object_id, pieces=pieces)
   _write_ply(obj_dir / "mesh.ply", mesh)
   _write_npy(obj_dir / "face_part.npy", np.asarray(face_part, np.int32))
   write_npz_stable(obj_dir / "collision.npz", **arrays)
@@ -435,8 +440,11 @@ def import_meshes(src_dir: str | pathlib.Path, out_dir: str | pathlib.Path,
         mesh, notes = meshio.load_user_mesh(path, cfg.imports, obj_scale)
         for note in notes:
           warn(f"{rel}: {note}")
+        pieces = None
+        if cfg.imports.use_source_pieces and path.name == "decomposed.obj":
+          pieces = meshio.source_pieces(path, mesh) or None
         rec = _write_object(
-            out, object_id, mesh, np.full(len(mesh.faces), -1, np.int32), cfg,
+            out, object_id, mesh, np.full(len(mesh.faces), -1, np.int32), cfg, pieces=pieces,
             category=category, split=split, scale=obj_scale,
             scale_extent=cfg.imports.scale_extent, part_names=[], source=rel,
             params=dict(source_sha256=src_hash), warnings=notes, fingerprint=fingerprint)

@@ -160,8 +160,10 @@ def repair_mesh(mesh: trimesh.Trimesh, path, cfg) -> tuple[trimesh.Trimesh, list
   extents = mesh.extents
   if extents.max() <= 0 or extents.min() <= 1e-9 * extents.max():
     raise MeshError(path, f"flat mesh (extents {np.round(extents, 6).tolist()}): no volume")
+  unit = 1.0
   if extents.max() > cfg.mm_extent:
-    mesh.apply_scale(1e-3)
+    unit = 1e-3
+    mesh.apply_scale(unit)
     notes.append(f"extent {extents.max():.4g} > {cfg.mm_extent:g}: taken as millimetres, "
                  "converted to metres")
   if len(mesh.faces) > cfg.max_faces:
@@ -186,6 +188,7 @@ def repair_mesh(mesh: trimesh.Trimesh, path, cfg) -> tuple[trimesh.Trimesh, list
     trimesh.repair.fix_normals(mesh)
     if mesh.volume < 0:
       mesh.invert()
+  mesh.metadata["unit_scale"] = unit  # file units -> metres
   return mesh, notes
 
 
@@ -202,6 +205,10 @@ def normalise(mesh: trimesh.Trimesh, scale: float, scale_extent: str) -> trimesh
   out = mesh.copy()
   out.apply_translation(-(lo + hi) / 2)
   out.apply_scale(scale / current)
+  # x_out = factor * (unit * x_file - centre): kept to map source pieces too.
+  out.metadata["from_file"] = dict(unit=float(mesh.metadata.get("unit_scale", 1.0)),
+                                   centre=((lo + hi) / 2).tolist(),
+                                   factor=float(scale / current))
   return out
 
 
@@ -216,3 +223,26 @@ def iter_sources(src_dir) -> Iterable[tuple[str, pathlib.Path, str]]:
   for oid, path in find_meshes(src_dir):
     dex = path.name == "decomposed.obj" and path.parent.name == "coacd"
     yield oid, path, (dexgraspnet_category(oid) if dex else "unknown")
+
+
+def source_pieces(path, mesh: trimesh.Trimesh) -> list[np.ndarray]:
+  """The closed bodies of a file (DexGraspNet's convex pieces) in `mesh`'s frame.
+
+  Args:
+    path: the source file.
+    mesh: its imported mesh (carries the file -> object transform in metadata).
+
+  Returns:
+    One `(Vi, 3)` vertex array per body, object frame; [] if any body is open or
+    the transform is unknown.
+  """
+  tf = mesh.metadata.get("from_file")
+  if tf is None:
+    return []
+  raw = load_mesh_file(path)
+  raw.merge_vertices()
+  bodies = raw.split(only_watertight=False)
+  if not bodies or not all(b.is_watertight and np.all(np.isfinite(b.vertices)) for b in bodies):
+    return []
+  return [tf["factor"] * (tf["unit"] * np.asarray(b.vertices) - np.asarray(tf["centre"]))
+          for b in bodies]

@@ -254,9 +254,15 @@ def _is_done(obj_dir: pathlib.Path, fingerprint: str) -> bool:
 
 
 def _mesh_digest(record: Any) -> str:
-  path = getattr(record, "mesh_path", None)
-  if path is not None and pathlib.Path(path).exists():
-    return io.file_sha256(path)
+  """What the render depends on: the mesh and face_part hashes of the record."""
+  hashes = getattr(record, "hashes", None) or {}
+  if hashes.get("mesh"):
+    return f"{hashes['mesh']}:{hashes.get('face_part', '')}"
+  if hasattr(record, "path"):
+    try:
+      return io.file_sha256(record.path("mesh"))
+    except (OSError, TypeError, ValueError):
+      pass
   return str(getattr(record, "id", ""))
 
 

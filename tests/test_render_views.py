@@ -140,3 +140,24 @@ def test_cli_render(monkeypatch, tmp_path):
                  str(tmp_path / "r"), "--set", "width=32", "--set", "height=32"])
   assert rc == 0
   assert render.load_views(tmp_path / "r" / "mug_0")["depth"].shape == (4, 32, 32)
+
+
+def test_reprojection_agrees_with_rendered_depth(mug_views):
+  _, _, v = mug_views
+  i, j = 0, 3  # front -> right
+  rows, cols = np.nonzero(v["mask"][i])
+  uv_i = np.stack([cols, rows], -1).astype(np.float32)
+  uv_j, z_j, delta, valid = camera.reproject_np(
+      uv_i, v["depth"][i], v["K"][i], v["cam_to_world"][i], v["K"][j],
+      v["world_to_cam"][j], v["depth"][j])
+  pix = np.round(uv_j[valid]).astype(int)
+  same_face = (v["face_index"][j][pix[:, 1], pix[:, 0]]
+               == v["face_index"][i][rows[valid], cols[valid]])
+  assert same_face.sum() > 30  # both views see these points
+  d = delta[valid][same_face]
+  pixel = 2 * v["depth"][j][v["mask"][j]].mean() / v["K"][j][0, 0]  # ~2 px in metres
+  assert np.median(d) < 0.25 * pixel and np.quantile(d, 0.9) < pixel
+  # Points hidden in view j (another surface in front) are far from consistent.
+  occluded = valid.copy()
+  occluded[valid] = ~same_face
+  assert np.median(delta[occluded]) > np.median(d)

@@ -134,3 +134,32 @@ def test_brax_kwargs_come_from_the_config_in_one_place():
   steps, n = ppo.epoch_plan(cfg)
   assert steps * n >= cfg.ppo.num_timesteps and n == cfg.train.num_checkpoints
   assert steps % ppo.env_steps_per_training_step(cfg.ppo) == 0
+
+
+def test_success_event_turns_a_sticky_flag_into_a_rate():
+  import jax.numpy as jnp
+  from brax.envs import base
+
+  class Scripted:  # success follows a script: off, on, on (sticky), off (reset)
+    script = jnp.array([0.0, 1.0, 1.0, 0.0, 1.0])
+
+    def reset(self, rng):
+      return base.State(pipeline_state=jnp.zeros(()), obs=jnp.zeros(1),
+                        reward=jnp.zeros(()), done=jnp.zeros(()),
+                        metrics={"success": jnp.zeros(())}, info={})
+
+    def step(self, state, action):
+      t = state.pipeline_state.astype(int)
+      return state.replace(pipeline_state=state.pipeline_state + 1,
+                           metrics={"success": self.script[t]})
+
+  env = ppo.with_success_event(Scripted(), "success")
+  assert isinstance(env, ppo.SuccessEventEnv)
+  state = env.reset(jax.random.PRNGKey(0))
+  assert float(state.metrics["success_event"]) == 0.0
+  events = []
+  for _ in range(5):
+    state = env.step(state, None)
+    events.append(float(state.metrics["success_event"]))
+  assert events == [0.0, 1.0, 0.0, 0.0, 1.0]
+  assert ppo.with_success_event(StandInGraspEnv(), "nope").__class__ is StandInGraspEnv

@@ -3,7 +3,7 @@
 A point "hand" with `n_joints` joints moves in 3D; the "object" lifts once the
 hand is within reach and the joints are closed. Observations are
 `{"state": (8 + n_joints,), "privileged_state": (11 + n_joints,)}`; metrics hold
-`reward/*` terms, `success` (1 on the step the hold rule first holds),
+`reward/*` terms, `success` (sticky: 1 from the step the hold rule first holds),
 `goal_dist` (m) and `sad` (m); info holds `joint_pos`, `object_index`,
 `intent_index`.
 """
@@ -74,12 +74,13 @@ class StandInGraspEnv(base.Env):
     goal_dist = jnp.linalg.norm(obj - goal)
     held = jnp.where(goal_dist < 0.05, ps["held"] + 1, 0.0)
     now = (held >= self.hold_steps) & (ps["succeeded"] < 1)
+    succeeded = jnp.maximum(ps["succeeded"], now.astype(jnp.float32))
     ps.update(hand=hand, joints=joints, obj=obj, t=ps["t"] + 1, held=held,
-              succeeded=jnp.maximum(ps["succeeded"], now.astype(jnp.float32)))
+              succeeded=succeeded)
     r_approach = -d
     r_lift = jnp.where(grasp, 1.0 - goal_dist, 0.0)
     metrics = {"reward/approach": r_approach, "reward/lift": r_lift,
-               "success": now.astype(jnp.float32), "goal_dist": goal_dist,
+               "success": succeeded, "goal_dist": goal_dist,
                "sad": d}
     info = {**state.info, "joint_pos": joints}
     return state.replace(pipeline_state=ps, obs=self._obs(ps),

@@ -116,9 +116,9 @@ def _base() -> dict[str, Any]:
           "keep_checkpoints": 3,
           # Progress/TensorBoard logging interval in env steps (0: 1/50 of the run).
           "log_every_steps": 0,
-          # Training metric used as the training-time success rate: an env
-          # metric that is 1 on the step the success rule first holds, so its
-          # episode sum is 0 or 1 and its mean over episodes is a rate.
+          # The env's sticky success flag (metrics); training adds
+          # `<name>_event` (1 on the step it turns on), whose episode mean is
+          # the training success rate logged as episode/success_rate.
           "success_metric": "success",
       },
       "eval": {

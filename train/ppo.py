@@ -148,6 +148,47 @@ def make_inference_fn(cfg: cfglib.ConfigDict, obs_shapes, action_size: int):
   return ppo_networks.make_inference_fn(net)
 
 
+class SuccessEventEnv:
+  """Adds metric `<key>_event`: 1 on the step the env's sticky `<key>` turns on.
+
+  Brax sums each metric over an episode and averages the sums over finished
+  episodes; a sticky success flag would sum to "steps since success", the event
+  sums to 0 or 1, so its average is the training success rate.
+  """
+
+  def __init__(self, env, key: str):
+    self._env, self._key = env, key
+
+  def __getattr__(self, name):
+    return getattr(self._env, name)
+
+  @property
+  def unwrapped(self):
+    return getattr(self._env, "unwrapped", self._env)
+
+  def reset(self, rng):
+    state = self._env.reset(rng)
+    metrics = dict(state.metrics)
+    metrics[self._key + "_event"] = jnp.zeros_like(metrics[self._key])
+    return state.replace(metrics=metrics)
+
+  def step(self, state, action):
+    prev = state.metrics[self._key]
+    nstate = self._env.step(state, action)
+    metrics = dict(nstate.metrics)
+    now = metrics[self._key]
+    metrics[self._key + "_event"] = ((now > 0.5) & (prev <= 0.5)).astype(now.dtype)
+    return nstate.replace(metrics=metrics)
+
+
+def with_success_event(env, key: str):
+  """Wraps `env` when its metrics have a sticky `key` flag; else returns it."""
+  if not key or key.endswith("_event"):
+    return env
+  shapes = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
+  return SuccessEventEnv(env, key) if key in shapes.metrics else env
+
+
 @dataclasses.dataclass
 class TrainResult:
   params: Any  # (normalizer_params, policy_params, value_params)
@@ -192,7 +233,9 @@ class _RunLog:
         scalars[k] = float(np.mean(np.asarray(v)))
       except (TypeError, ValueError):
         continue
-    ep = f"episode/{self.success_metric}"
+    ep = f"episode/{self.success_metric}_event"
+    if ep not in scalars:
+      ep = f"episode/{self.success_metric}"
     if ep in scalars:
       scalars["episode/success_rate"] = scalars[ep]
     self.last.update(scalars)
@@ -360,7 +403,7 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
       log_every = cfg.train.log_every_steps or max(
           total // 50, env_steps_per_training_step(cfg.ppo))
       _, params, metrics = brax_ppo.train(
-          environment=env,
+          environment=with_success_event(env, cfg.train.success_metric),
           num_timesteps=remaining * steps_per_epoch,
           num_evals=remaining + 1,
           seed=int(cfg.seed) + epochs_done,
@@ -381,7 +424,9 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
   export.export_policy(out_dir / "policy", final_params, cfg, obs_shapes,
                        action_size, obs_layout=obs_layout,
                        extra={"fingerprint": fingerprint, "git_revision": git_rev,
-                              "num_steps": total})
+                              "num_steps": total,
+                              "device": jax.devices()[0].device_kind,
+                              "num_devices": n_dev})
   metrics = {k: float(np.mean(np.asarray(v))) for k, v in (metrics or {}).items()
              if np.asarray(v).size}
   return TrainResult(params=final_params, make_policy=make_policy,

@@ -174,3 +174,30 @@ def test_ablation_runs_each_variant_and_writes_the_table(tmp_path):
   assert fake.calls.count("objects") == 1 and fake.calls.count("render") == 1
   with pytest.raises(ValueError, match="variant"):
     ablate.variant_config(cfg, "nope")
+
+
+def test_report_reads_a_run_and_writes_the_results_schema(tmp_path):
+  import json
+  from second_grasp_jax.train import report
+  run = tmp_path / "run"
+  (run / "train").mkdir(parents=True)
+  recs = [{"step": 100 * i, "time_s": 60.0 * i, "training/sps": 1000.0 + i,
+           "episode/success_rate": r} for i, r in enumerate([0.1, 0.5, 0.92, 0.97])]
+  (run / "train" / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+  io.write_json(run / "train" / "policy" / "policy.json",
+                {"device": "H100", "num_devices": 1, "num_steps": 300, "config": {"name": "gpu"}})
+  split = lambda g: {"overall": {"episodes": 10, **{k: {"value": v} for k, v in (
+      ("gsr", g), ("gsr_latched", g), ("msad_cm", 2.5), ("isr", 0.8), ("sd", 1.5))}}}
+  io.write_json(run / "eval" / "eval.json", {"splits": {
+      "train": split(0.99), "test_seen": split(0.95), "test_unseen": split(0.9)}})
+  out_json = tmp_path / "train.json"
+  io.write_json(out_json, {"bench": {"rows": [], "device": "cpu"}, "stale": 1})
+  got = report.write(run, out_json, tmp_path / "train.md")
+  assert got["gpu"] == "H100"
+  assert got["minutes_to_gsr90"] == 2.0 and got["minutes_to_gsr95"] == 3.0
+  assert got["env_steps_per_s"] == 1002.0  # median without the compile epoch
+  assert got["final"]["train"] == {"gsr": 0.99}
+  assert got["final"]["seen"]["msad_cm"] == 2.5 and got["final"]["unseen"]["gsr"] == 0.9
+  saved = io.read_json(out_json)
+  assert "bench" in saved and "stale" not in saved
+  assert "| test_seen | 95.0 |" in (tmp_path / "train.md").read_text()

@@ -1,0 +1,149 @@
+"""Training results of a run folder -> docs/results/train.json + docs/benchmarks/train.md.
+
+    python -m second_grasp_jax.train.report runs/gpu
+
+Reads `train/metrics.jsonl` (the training curve: wall time, env steps, the
+training success rate), `train/policy/policy.json` (device, steps) and
+`eval/eval.json` (final metrics), and writes
+
+    {"gpu": name, "minutes_to_gsr90": m, "minutes_to_gsr95": m,
+     "env_steps_per_s": n, "final": {"train": {"gsr": g},
+     "seen": {"gsr", "msad_cm", "isr", "sd"}, "unseen": {...}}, ...}
+
+`minutes_to_gsr*` is wall time from the start of training (compile included,
+summed over resumed segments) until the training-episode success rate (the
+env's 20-step rule) first reaches 90 / 95 %; null when it never did.
+Other keys already in the JSON (e.g. `bench`, from train/bench.py) are kept.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+import statistics
+from typing import Any
+
+from second_grasp_jax import io
+from second_grasp_jax.train import curves
+
+
+def minutes_to(records: list[dict], threshold: float,
+               key: str = "episode/success_rate") -> float | None:
+  for r in records:
+    if r.get(key, -1.0) >= threshold:
+      return round(r["time_s"] / 60.0, 2)
+  return None
+
+
+def steps_per_second(records: list[dict]) -> float | None:
+  """Median Brax epoch throughput, first epoch (compile) excluded."""
+  sps = [r["training/sps"] for r in records if "training/sps" in r]
+  if len(sps) > 1:
+    sps = sps[1:]
+  return round(statistics.median(sps), 1) if sps else None
+
+
+def _value(split: dict | None, key: str):
+  if split is None:
+    return None
+  v = split["overall"][key]["value"]
+  return None if v is None or (isinstance(v, float) and math.isnan(v)) else v
+
+
+def summarize_run(run_dir: io.PathLike) -> dict[str, Any]:
+  run_dir = pathlib.Path(run_dir)
+  records = curves.read_jsonl(run_dir / "train" / "metrics.jsonl")
+  policy_meta = run_dir / "train" / "policy" / "policy.json"
+  meta = io.read_json(policy_meta) if policy_meta.exists() else {}
+  ev_path = run_dir / "eval" / "eval.json"
+  ev = io.read_json(ev_path) if ev_path.exists() else {"splits": {}}
+  splits = ev["splits"]
+
+  def final(name):
+    s = splits.get(name)
+    return {"gsr": _value(s, "gsr"), "gsr_latched": _value(s, "gsr_latched"),
+            "msad_cm": _value(s, "msad_cm"), "isr": _value(s, "isr"),
+            "sd": _value(s, "sd"), "episodes": s["overall"]["episodes"] if s else 0}
+
+  total_time = records[-1]["time_s"] if records else None
+  return {
+      "gpu": meta.get("device"),
+      "num_devices": meta.get("num_devices"),
+      "run_dir": str(run_dir),
+      "config": meta.get("config", {}).get("name"),
+      "git_revision": meta.get("git_revision"),
+      "env_steps": meta.get("num_steps"),
+      "minutes_to_gsr90": minutes_to(records, 0.90),
+      "minutes_to_gsr95": minutes_to(records, 0.95),
+      "env_steps_per_s": steps_per_second(records),
+      "train_minutes_total": round(total_time / 60.0, 2) if total_time else None,
+      "final": {"train": {"gsr": final("train")["gsr"]},
+                "seen": final("test_seen"), "unseen": final("test_unseen")},
+      "success_rule": "object within 5 cm of the goal for 20 consecutive steps "
+                      "(gsr_latched: any single step)",
+  }
+
+
+def _fmt(v, scale=1.0, digits=1):
+  return "n/a" if v is None else f"{scale * v:.{digits}f}"
+
+
+def markdown(summary: dict[str, Any], bench: dict[str, Any] | None) -> str:
+  s = summary
+  lines = ["# Training (Brax PPO teacher)\n",
+           f"Run `{s['run_dir']}` (config `{s['config']}`, git {s['git_revision']}), "
+           f"device: {s['gpu']} x {s['num_devices']}. Numbers produced by "
+           "`python -m second_grasp_jax.train.report` from the run's logs.\n",
+           "| metric | value |", "|---|---|",
+           f"| env steps trained | {s['env_steps']} |",
+           f"| env steps / s (PPO incl. learning, median epoch) | {_fmt(s['env_steps_per_s'], digits=0)} |",
+           f"| training wall time (min) | {_fmt(s['train_minutes_total'], digits=2)} |",
+           f"| minutes to training GSR 90 % | {_fmt(s['minutes_to_gsr90'], digits=2)} |",
+           f"| minutes to training GSR 95 % | {_fmt(s['minutes_to_gsr95'], digits=2)} |",
+           "", "| split | GSR % | GSR % (latched) | mSAD cm | ISR % | SD |",
+           "|---|---|---|---|---|---|"]
+  f = s["final"]
+  for name, d in (("train", f["train"]), ("test_seen", f["seen"]),
+                  ("test_unseen", f["unseen"])):
+    lines.append(f"| {name} | {_fmt(d.get('gsr'), 100)} | "
+                 f"{_fmt(d.get('gsr_latched'), 100)} | {_fmt(d.get('msad_cm'), 1, 2)} | "
+                 f"{_fmt(d.get('isr'), 100)} | {_fmt(d.get('sd'), 1, 2)} |")
+  lines.append("\nGSR: the paper's rule (5 cm of the goal for 20 consecutive "
+               "steps); latched: within 5 cm on any step (UniDexGrasp's code).")
+  if bench:
+    lines += ["\n## PPO throughput (train/bench.py)\n",
+              f"Device: {bench.get('device')}; command: `{bench.get('command')}`\n",
+              "| num_envs | env steps / s | compile + first epoch (s) |", "|---|---|---|"]
+    for r in bench.get("rows", []):
+      lines.append(f"| {r['num_envs']} | {_fmt(r['env_steps_per_s'], digits=0)} | "
+                   f"{_fmt(r['first_epoch_s'], digits=1)} |")
+  abl = pathlib.Path(s["run_dir"]) / "eval" / "ablation.md"
+  if abl.exists():
+    lines += ["\n## Ablation\n", abl.read_text()]
+  return "\n".join(lines) + "\n"
+
+
+def write(run_dir: io.PathLike, out_json: io.PathLike, out_md: io.PathLike) -> dict:
+  summary = summarize_run(run_dir)
+  out_json = pathlib.Path(out_json)
+  old = io.read_json(out_json) if out_json.exists() else {}
+  merged = {**{k: v for k, v in old.items() if k == "bench"}, **summary}
+  io.write_json(out_json, merged)
+  io.write_text(out_md, markdown(summary, merged.get("bench")))
+  return merged
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("run_dir")
+  p.add_argument("--out-json", default="docs/results/train.json")
+  p.add_argument("--out-md", default="docs/benchmarks/train.md")
+  args = p.parse_args(argv)
+  out = write(args.run_dir, args.out_json, args.out_md)
+  print(io.read_json(args.out_json) if out else "")
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

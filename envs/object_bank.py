@@ -361,15 +361,19 @@ def synthetic(num_objects: int, max_boxes: int, nq_hand: int, num_fingers: int,
 # Loading from the pipeline's files.
 
 
-def _manifest_ids(objects_dir: pathlib.Path) -> list[str]:
+def _manifest_objects(objects_dir: pathlib.Path) -> list[tuple[str, pathlib.Path]]:
+  """(object id, collision.npz path) per manifest row, in manifest order."""
   try:  # the objects stage's loader, when present
     from second_grasp_jax import objects as objects_stage  # pylint: disable=g-import-not-at-top
-    if hasattr(objects_stage, "load_manifest"):
-      return [o.id for o in objects_stage.load_manifest(objects_dir).objects]
   except ImportError:
-    pass
+    objects_stage = None
+  if objects_stage is not None and hasattr(objects_stage, "load_manifest"):
+    records = objects_stage.load_manifest(objects_dir).objects
+    return [(r.id, r.path("collision")) for r in records]
   manifest = json.loads((objects_dir / "manifest.json").read_text())
-  return [o["id"] for o in manifest["objects"]]
+  return [(o["id"], objects_dir / o.get("collision_path",
+                                        f"{o['id']}/collision.npz"))
+          for o in manifest["objects"]]
 
 
 def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
@@ -391,7 +395,8 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
                  ("env.pseudo_pose_dir", ik_dir / "pseudo_poses.npz")):
     if not p.exists():
       raise ValueError(f"{key}: {p} does not exist")
-  ids = _manifest_ids(objects_dir)
+  records = _manifest_objects(objects_dir)
+  ids = [r[0] for r in records]
   maps = dict(np.load(contact_dir / "contact_maps.npz"))
   poses = dict(np.load(ik_dir / "pseudo_poses.npz"))
   m = len(maps["object_index"])
@@ -408,7 +413,7 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
     name = f"{ids[oi] if 0 <= oi < len(ids) else oi}#{ki}"
     try:
       if oi not in cache:
-        cache[oi] = dict(np.load(objects_dir / ids[oi] / "collision.npz"))
+        cache[oi] = dict(np.load(records[oi][1]))
       targets = poses.get("fingertip_targets")
       targets = (np.zeros((num_fingers, 3)) if targets is None
                  else targets[r][:num_fingers])

@@ -1,0 +1,356 @@
+"""LiftEnv on the CPU: shapes, stability, per-world objects, rewards on recorded
+states vs NumPy/MuJoCo, NaN resets, auto-reset, config errors.
+
+One small env is built and its wrapped reset/step jitted once per module (MJX
+compile dominates); every MJX test reuses them.
+"""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from second_grasp_jax import envs
+from second_grasp_jax.envs import lift, object_bank, scene
+
+WORLDS = 3
+EPISODE = 20
+SMALL = {
+    "max_boxes": 2, "data.synthetic_objects": 6, "hand_table_collision": False,
+    "solver_iterations": 2, "ls_iterations": 3, "max_contact_points": 8,
+    "max_geom_pairs": 4, "spawn_xy_noise": 0.0,
+}
+
+
+@pytest.fixture(scope="module")
+def env():
+  return envs.load("ShadowLift", config_overrides=SMALL)
+
+
+@pytest.fixture(scope="module")
+def fns(env):
+  wrapped = envs.wrap_for_brax_training(env, episode_length=EPISODE)
+  return wrapped, jax.jit(wrapped.reset), jax.jit(wrapped.step)
+
+
+@pytest.fixture(scope="module")
+def first(fns):
+  _, reset, _ = fns
+  return reset(jax.random.split(jax.random.PRNGKey(3), WORLDS))
+
+
+@pytest.fixture(scope="module")
+def settle(env, fns, first):
+  """EPISODE zero-action steps: the objects fall, rest, then auto-reset."""
+  _, _, step = fns
+  states = [first]
+  a = jnp.zeros((WORLDS, env.action_size))
+  for _ in range(EPISODE):
+    states.append(step(states[-1], a))
+  return states
+
+
+@pytest.fixture(scope="module")
+def random_rollout(env, fns, first):
+  _, _, step = fns
+  rng = np.random.default_rng(0)
+  states, actions = [first], []
+  for _ in range(12):
+    a = jnp.asarray(rng.uniform(-1, 1, (WORLDS, env.action_size)), jnp.float32)
+    actions.append(a)
+    states.append(step(states[-1], a))
+  return states, actions
+
+
+def _finite(tree):
+  return all(bool(jnp.all(jnp.isfinite(x))) for x in jax.tree_util.tree_leaves(tree)
+             if jnp.issubdtype(x.dtype, jnp.floating))
+
+
+def test_shapes_and_keys(env, first, random_rollout):
+  size = env.observation_size
+  assert set(size) == {"state", "privileged_state"}
+  assert env.action_size == 6 + len(env.index.finger_qpos)
+  for k, shape in size.items():
+    assert first.obs[k].shape == (WORLDS,) + shape
+  assert size["privileged_state"][0] > size["state"][0]
+  last = random_rollout[0][-1]
+  assert first.reward.shape == first.done.shape == (WORLDS,)
+  assert (jax.tree_util.tree_structure(first) ==
+          jax.tree_util.tree_structure(last))
+  for k in lift.REWARD_TERMS:
+    assert f"reward/{k}" in first.metrics
+  for k in ("success", "success_latched", "sad", "sad_at_success", "theta",
+            "theta_at_success", "object_id", "nan_resets"):
+    assert k in first.info
+
+
+def test_no_nan_over_random_episode(random_rollout):
+  states, _ = random_rollout
+  for s in states:
+    assert _finite(s.obs) and _finite(s.reward) and _finite(s.metrics)
+    assert float(jnp.sum(s.metrics["nan_resets"])) == 0.0
+
+
+def test_worlds_hold_different_objects(env, first):
+  rows = np.asarray(first.info["object_id"])
+  assert len(set(rows.tolist())) == WORLDS, rows
+  models = jax.vmap(env.world_model)(jnp.asarray(rows))
+  g, b = env.index.object_geoms, env.index.object_body
+  sizes = np.asarray(models.geom_size)[:, g]
+  np.testing.assert_allclose(sizes, np.asarray(env.bank.box_half)[rows], rtol=1e-6)
+  assert not np.allclose(sizes[0], sizes[1]) and not np.allclose(sizes[1], sizes[2])
+  mass = np.asarray(models.body_mass)[:, b]
+  np.testing.assert_allclose(mass, np.asarray(env.bank.mass)[rows], rtol=1e-6)
+  assert len(set(np.round(mass, 6).tolist())) == WORLDS
+  np.testing.assert_allclose(np.asarray(models.geom_rbound)[:, g],
+                             np.linalg.norm(sizes, axis=-1), rtol=1e-6)
+
+
+def test_objects_rest_on_their_own_geometry(env, settle):
+  """After the fall each object rests with its own lowest proxy on the table,
+  and the table contacts are on different geometry per world."""
+  s = settle[EPISODE - 1]
+  rows = np.asarray(s.info["object_id"])
+  z = np.asarray(s.data.xpos[:, env.index.object_body, 2])
+  bottom = np.asarray(env.bank.bottom)[rows]
+  yaw_free = np.abs(np.asarray(s.data.xquat[:, env.index.object_body, 1:3])).max()
+  assert yaw_free < 0.05  # still upright
+  np.testing.assert_allclose(z + bottom, 0.6, atol=4e-3)
+  assert np.ptp(z) > 0.005  # different heights: different objects
+  contact = s.data._impl.contact
+  geom = np.asarray(contact.geom)
+  dist = np.asarray(contact.dist)
+  obj_geoms = set(env.index.object_geoms.tolist())
+  table = mujoco.mj_name2id(env.mj_model, mujoco.mjtObj.mjOBJ_GEOM, "table_top")
+  heights = []
+  for w in range(WORLDS):
+    on_table = [(geom[w, c, 0] == table and geom[w, c, 1] in obj_geoms) or
+                (geom[w, c, 1] == table and geom[w, c, 0] in obj_geoms)
+                for c in range(geom.shape[1])]
+    active = np.array(on_table) & (dist[w] < 1e-3)
+    assert active.any(), f"world {w}: no object-table contact"
+    heights.append(z[w])
+  assert len(set(np.round(heights, 4).tolist())) == WORLDS
+
+
+def test_episode_end_auto_resets_to_first_state(env, first, settle):
+  last = settle[EPISODE]
+  assert np.all(np.asarray(last.done) == 1.0)
+  np.testing.assert_allclose(last.data.qpos, first.data.qpos, atol=1e-6)
+  np.testing.assert_array_equal(last.info["object_id"], first.info["object_id"])
+  assert float(jnp.max(last.info["t"])) == 0.0
+  assert float(jnp.max(settle[EPISODE - 1].info["t"])) == EPISODE - 1
+
+
+def _np_reference(env, before, action, after, w):
+  """Float64 reward terms of world `w` from a recorded state (MuJoCo C for FK)."""
+  cfg, idx, bank = env.config, env.index, env.bank
+  row = int(after.info["object_id"][w])
+  f64 = lambda x: np.asarray(x, np.float64)
+  xpos, xquat = f64(after.data.xpos[w]), f64(after.data.xquat[w])
+  obj_p, obj_q = xpos[idx.object_body], xquat[idx.object_body]
+  rot = np.zeros(9)
+  mujoco.mju_quat2Mat(rot, obj_q)
+  rot = rot.reshape(3, 3)
+  h = f64(bank.pseudo_h[row])
+  m = env.mj_model
+  d = mujoco.MjData(m)
+  d.qpos[idx.wrist_qpos] = h[:6]
+  mujoco.mj_kinematics(m, d)
+  ref_p = obj_p + rot @ d.xpos[idx.wrist_body]
+  ref_q = np.zeros(4)
+  mujoco.mju_mulQuat(ref_q, obj_q, d.xquat[idx.wrist_body])
+  wp, wq = xpos[idx.wrist_body], xquat[idx.wrist_body]
+  theta = f64(after.data.qpos[w])[idx.finger_qpos]
+  dw = np.linalg.norm(wp - ref_p)
+  rel = np.zeros(4)
+  mujoco.mju_mulQuat(rel, np.r_[wq[0], -wq[1:]], ref_q)
+  dphi = 2 * np.arctan2(np.linalg.norm(rel[1:]), abs(rel[0]))
+  dth = np.abs(theta - h[6:]).sum()
+  track = np.exp(-7 * dw - 2 * dphi - 0.12 * dth)
+  t = float(before.info["t"][w])
+  kappa = max(0.15, 1 - 0.85 * t / 80)
+  tips = f64(after.data.site_xpos[w])[idx.fingertip_sites]
+  tips_obj = (tips - obj_p) @ rot
+  pts, valid = f64(bank.contact_points[row]), f64(bank.contact_valid[row]) > 0
+  region = np.linalg.norm(tips_obj[:, None] - pts[None], axis=-1)[:, valid].min(1)
+  sdf = []
+  for p in tips_obj:
+    best = np.inf
+    for k in range(bank.max_boxes):
+      if f64(bank.box_valid[row])[k] == 0:
+        continue
+      bq = f64(bank.box_quat[row, k])
+      br = np.zeros(9)
+      mujoco.mju_quat2Mat(br, bq)
+      local = br.reshape(3, 3).T @ (p - f64(bank.box_center[row, k]))
+      q = np.abs(local) - f64(bank.box_half[row, k])
+      best = min(best, np.linalg.norm(np.maximum(q, 0)) + min(q.max(), 0))
+    sdf.append(best)
+  on = (np.array(sdf) < cfg.reward.touch_threshold) & (region < cfg.reward.region_threshold)
+  b = float(on.sum() >= cfg.reward.min_fingertips)
+  palm = f64(after.data.site_xpos[w])[idx.palm_site]
+  goal = f64(after.info["goal"][w])
+  fd = min(np.linalg.norm(tips - obj_p, axis=1).sum(), 3.0)
+  pd = min(np.linalg.norm(palm - obj_p), 0.5)
+  gd = np.linalg.norm(obj_p - goal)
+  gate = float(fd <= 0.6 and pd <= 0.12)
+  lift_r = 0.0
+  if obj_p[2] >= 0.63:
+    lift_r = 0.1 + 0.1 * float(action[w, 2])
+  if obj_p[2] >= 0.80:
+    lift_r = 0.2
+  return {
+      "pose": 0.55 * kappa * track, "contact": 0.25 * b * track,
+      "approach": -0.5 * fd - pd, "lift": gate * lift_r,
+      "goal": gate * (0.9 - 2 * gd),
+      "bonus": gate * (1 / (1 + 10 * gd) if gd <= 0.05 else 0.0),
+  }, track
+
+
+def test_reward_terms_match_numpy_on_recorded_states(env, random_rollout):
+  states, actions = random_rollout
+  checked = 0
+  for k in (1, 6, 12):
+    before, after, a = states[k - 1], states[k], actions[k - 1]
+    for w in range(WORLDS):
+      want, track = _np_reference(env, before, np.asarray(a), after, w)
+      np.testing.assert_allclose(after.metrics["reward/track"][w], track,
+                                 rtol=2e-3, atol=1e-6)
+      for term, value in want.items():
+        np.testing.assert_allclose(after.metrics[f"reward/{term}"][w], value,
+                                   rtol=2e-3, atol=2e-5, err_msg=f"{term} w{w}")
+      total = sum(want.values())
+      np.testing.assert_allclose(after.reward[w], total, rtol=2e-3, atol=5e-5)
+      checked += 1
+  assert checked == 9
+
+
+def test_nan_world_is_reset_and_counted(env, fns, random_rollout):
+  _, _, step = fns
+  state = random_rollout[0][4]
+  a = jnp.zeros((WORLDS, env.action_size))
+  clean = step(state, a)
+  poisoned = state.replace(data=state.data.replace(
+      qvel=state.data.qvel.at[0].set(jnp.nan)))
+  out = step(poisoned, a)
+  np.testing.assert_array_equal(out.metrics["nan_resets"], [1.0, 0.0, 0.0])
+  assert float(out.done[0]) == 1.0
+  assert _finite(out.obs) and _finite(out.reward) and _finite(out.data.qpos)
+  np.testing.assert_allclose(out.data.qpos[0], state.info["first_state"].qpos[0],
+                             atol=1e-6)
+  np.testing.assert_allclose(out.data.qpos[1:], clean.data.qpos[1:], atol=1e-6)
+  np.testing.assert_allclose(out.reward[1:], clean.reward[1:], atol=1e-6)
+
+
+def test_wrist_fk_matches_mujoco(env):
+  m, idx = env.mj_model, env.index
+  chain = scene.wrist_chain(m, idx)
+  d = mujoco.MjData(m)
+  rng = np.random.default_rng(5)
+  fk = jax.jit(lambda q: lift.wrist_fk(chain, q))
+  for _ in range(5):
+    q = rng.uniform(-2, 2, 6) * np.r_[0.2, 0.2, 0.2, 1, 1, 1]
+    d.qpos[:] = m.qpos0
+    d.qpos[idx.wrist_qpos] = q
+    mujoco.mj_kinematics(m, d)
+    pos, quat = fk(jnp.asarray(q, jnp.float32))
+    np.testing.assert_allclose(pos, d.xpos[idx.wrist_body], atol=1e-5)
+    sign = np.sign(np.dot(quat, d.xquat[idx.wrist_body]))
+    np.testing.assert_allclose(sign * np.asarray(quat), d.xquat[idx.wrist_body],
+                               atol=1e-5)
+
+
+def test_initial_hand_is_palm_down_above_the_object(env, first):
+  idx = env.index
+  palm_rot = np.asarray(first.data.site_xmat[0, idx.palm_site]).reshape(3, 3)
+  np.testing.assert_allclose(palm_rot[:, 2], [0, 0, -1], atol=1e-4)
+  palm = np.asarray(first.data.site_xpos[:, idx.palm_site])
+  obj = np.asarray(first.data.xpos[:, idx.object_body])
+  np.testing.assert_allclose(palm[:, :2], obj[:, :2], atol=1e-4)
+  assert np.all(palm[:, 2] > obj[:, 2])
+
+
+def test_bad_config_names_the_key():
+  with pytest.raises(ValueError, match="no_such_key"):
+    envs.load("ShadowLift", config_overrides={"no_such_key": 1})
+  with pytest.raises(ValueError, match="impl"):
+    envs.load("ShadowLift", config_overrides={"impl": "cuda"})
+  with pytest.raises(ValueError, match="ctrl_dt"):
+    envs.load("ShadowLift", config_overrides={"sim_dt": 0.007})
+  with pytest.raises(ValueError, match="warp"):
+    envs.load("ShadowLift", config_overrides={"impl": "warp", **SMALL})
+  with pytest.raises(ValueError, match="Nope"):
+    envs.load("NopeLift")
+
+
+def _write_run(tmp_path, nq_hand, num_tips):
+  """Two good objects and one without collision.npz, in the documented layout."""
+  objects = tmp_path / "objects"
+  ids = ["cube", "bar", "ghost"]
+  records = [dict(id=i, category="test", split="train", scale=0.1,
+                  scale_extent="max", part_names=["body"], mesh_path=f"{i}/mesh.ply",
+                  face_part_path=f"{i}/face_part.npy",
+                  collision_path=f"{i}/collision.npz", source="test", hashes={},
+                  mass=0.1, n_faces=0, n_vertices=0, collision_method="box")
+             for i in ids]
+  objects.mkdir()
+  (objects / "manifest.json").write_text(json.dumps(
+      {"format": "second-grasp-objects/1", "objects": records}))
+  halves = {"cube": [[0.03, 0.03, 0.03]], "bar": [[0.08, 0.015, 0.015],
+                                                  [0.015, 0.03, 0.015]]}
+  for oid, half in halves.items():
+    (objects / oid).mkdir()
+    p = len(half)
+    np.savez(objects / oid / "collision.npz", box_center=np.zeros((p, 3)),
+             box_quat=np.tile([1.0, 0, 0, 0], (p, 1)), box_half=np.array(half),
+             mass=np.float64(0.1 * p), com=np.zeros(3),
+             inertia=np.eye(3) * 1e-4 * p, density=np.float64(500))
+  n = 8
+  contact = tmp_path / "contact"
+  contact.mkdir()
+  m = 4  # cube#0, bar#0, bar#1, ghost#0
+  np.savez(contact / "contact_maps.npz", points=np.random.default_rng(0).normal(
+      size=(m, n, 3)) * 0.02, normals=np.zeros((m, n, 3)), scores=np.ones((m, n)),
+           valid=np.ones((m, n), bool), object_index=np.array([0, 1, 1, 2]),
+           intent_index=np.array([0, 0, 1, 0]))
+  ik = tmp_path / "ik" / "shadow"
+  ik.mkdir(parents=True)
+  np.savez(ik / "pseudo_poses.npz", h=np.zeros((m, nq_hand)),
+           theta=np.zeros((m, nq_hand - 6)), wrist_pos=np.zeros((m, 3)),
+           wrist_rot=np.zeros((m, 3)), residual=np.zeros(m),
+           fingertip_targets=np.zeros((m, num_tips, 3)))
+  return objects, contact, ik
+
+
+def test_env_from_run_dirs_skips_bad_objects(tmp_path, env):
+  nq, tips = len(env.index.hand_qpos), len(env.index.fingertip_sites)
+  objects, contact, ik = _write_run(tmp_path, nq, tips)
+  e = envs.load("ShadowLift", config_overrides={
+      **SMALL, "data.objects_dir": str(objects), "data.contact_dir": str(contact),
+      "data.pseudo_pose_dir": str(ik)})
+  assert e.bank.size == 3
+  assert e.row_names == ["cube#0", "bar#0", "bar#1"]
+  assert len(e.skipped) == 1 and "ghost" in e.skipped[0]
+  np.testing.assert_allclose(e.bank.box_half[1], [[0.08, 0.015, 0.015],
+                                                  [0.015, 0.03, 0.015]])
+  np.testing.assert_allclose(e.bank.mass, [0.1, 0.2, 0.2], rtol=1e-6)
+  with pytest.raises(ValueError, match="contact_dir"):
+    envs.load("ShadowLift", config_overrides={
+        **SMALL, "data.objects_dir": str(objects),
+        "data.contact_dir": str(tmp_path / "missing"),
+        "data.pseudo_pose_dir": str(ik)})
+
+
+def test_bank_geometry_features_are_fixed_size(env):
+  bank = object_bank.synthetic(5, 3, len(env.index.hand_qpos),
+                               len(env.index.fingertip_sites), seed=1)
+  assert bank.geo.shape == (5, 3 * object_bank.GEO_PER_BOX)
+  assert bank.region.shape == (5, 9)
+  assert np.all(np.isfinite(np.asarray(bank.geo)))
+  axis = np.asarray(bank.region[:, 3:6])
+  np.testing.assert_allclose(np.linalg.norm(axis, axis=1), 1.0, atol=1e-5)

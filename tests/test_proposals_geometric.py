@@ -158,3 +158,41 @@ def test_sam2_backend_with_a_fake_predictor(mug):
   with pytest.raises(ValueError, match="sam2"):
     segment.make_segmenter(config_lib.locked({"backend": "sam2", "sam2_checkpoint": "",
                                               "sam2_config": ""}))
+
+
+def test_sam2_builder_uses_the_documented_api(monkeypatch, tmp_path, mug):
+  """`build_sam2(config, checkpoint, device=)` + `SAM2ImagePredictor(model)`,
+  with stand-in `sam2` modules (the real package is not installed here)."""
+  import sys
+  import types
+  calls = {}
+  build_sam = types.ModuleType("sam2.build_sam")
+  predictor_mod = types.ModuleType("sam2.sam2_image_predictor")
+
+  def build_sam2(config_file, ckpt_path, device="cuda"):
+    calls["build"] = (config_file, ckpt_path, device)
+    return "model"
+
+  class SAM2ImagePredictor(FakeSam2Predictor):
+    def __init__(self, model):
+      super().__init__()
+      calls["predictor"] = model
+
+  build_sam.build_sam2 = build_sam2
+  predictor_mod.SAM2ImagePredictor = SAM2ImagePredictor
+  monkeypatch.setitem(sys.modules, "sam2", types.ModuleType("sam2"))
+  monkeypatch.setitem(sys.modules, "sam2.build_sam", build_sam)
+  monkeypatch.setitem(sys.modules, "sam2.sam2_image_predictor", predictor_mod)
+  ckpt = tmp_path / "sam2.1_hiera_tiny.pt"
+  cfg = config_lib.locked({"backend": "sam2", "sam2_checkpoint": str(ckpt),
+                           "sam2_config": "configs/sam2.1/sam2.1_hiera_t.yaml",
+                           "device": "cpu"})
+  with pytest.raises(ValueError, match="does not exist"):
+    segment.make_segmenter(cfg)
+  ckpt.write_bytes(b"")
+  seg = segment.make_segmenter(cfg)
+  assert calls == {"build": ("configs/sam2.1/sam2.1_hiera_t.yaml", str(ckpt), "cpu"),
+                   "predictor": "model"}
+  _, _, views = mug
+  masks = seg.segment_intents(views, [{"boxes": {"back": [10, 10, 60, 60]}}])
+  assert masks[0, 1].any() and not masks[0, [0, 2, 3]].any()

@@ -44,7 +44,7 @@ def _show(args: argparse.Namespace) -> int:
   written = show.show_contacts(args.objects, args.maps, args.out, cfg,
                                renders_dir=args.renders)
   print(f"wrote {len(written)} picture(s) to {args.out}")
-  return 0
+  return 0 if written else 1
 
 
 def register(subparsers) -> None:

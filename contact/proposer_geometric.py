@@ -351,7 +351,7 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
         p["name"] = "tip" if body_elongated else "cap"
     else:
       p["name"] = ("lid" if top and vertical else "base" if pos == 0 and vertical
-                   else "end")
+                   else "middle" if 0 < pos < n - 1 else "end")
   protrusions = [p for p in parts if p["kind"] == "protrusion"]
   for j, p in enumerate(protrusions):
     p["name"] = ("handle", "spout", "nozzle")[min(j, 2)]

@@ -57,6 +57,8 @@ def _base() -> dict[str, Any]:
           "categories": (),  # empty: every category
           "import_dir": "",  # a folder of user meshes (objects.import_meshes)
           "import_scale": 0.0,  # 0: keep the importer's default scaling
+          "import_split": "test_unseen",  # split recorded for imported meshes
+          "workers": 1,  # processes for make_dataset (CoACD dominates)
       },
       "render": _stage_default("render"),
       "contact": _stage_default("contact"),
@@ -153,21 +155,24 @@ def _base() -> dict[str, Any]:
 
 def _cpu_smoke(d: dict[str, Any]) -> None:
   d["name"] = "cpu-smoke"
-  d["objects"].update(n_per_category=1)
-  d["ppo"].update(num_timesteps=4096, num_envs=16, episode_length=64,
-                  unroll_length=8, batch_size=16, num_minibatches=4,
+  # Two seen categories (train + test_seen instances) and one unseen.
+  d["objects"].update(n_per_category=2, categories=("mug", "bottle", "kettle"))
+  # The whole pipeline, compile included, must fit 15 minutes on 2 CPU cores:
+  # the MJX step dominates, so the smoke run trains 1024 env steps only.
+  d["ppo"].update(num_timesteps=1024, num_envs=8, episode_length=48,
+                  unroll_length=8, batch_size=8, num_minibatches=4,
                   num_updates_per_batch=2)
   d["network"].update(policy_hidden_layer_sizes=(64, 64),
                       value_hidden_layer_sizes=(64, 64))
-  d["train"].update(num_checkpoints=4)
-  d["eval"].update(seeds=(0,), episodes_per_object=2, max_envs=16,
+  d["train"].update(num_checkpoints=2)
+  d["eval"].update(seeds=(0,), episodes_per_object=1, max_envs=8,
                    num_videos=1, video_size=(120, 160))
-  d["ablate"].update(num_timesteps=2048)
+  d["ablate"].update(num_timesteps=512)
 
 
 def _gpu(d: dict[str, Any]) -> None:
   d["name"] = "gpu"
-  d["objects"].update(n_per_category=20)
+  d["objects"].update(n_per_category=20, workers=8)
   # Playground LEAP-like settings (peers.md): 8192 envs, unroll 20-40, 32
   # minibatches, 4 updates per batch, gamma 0.99, lr 3e-4, entropy 1e-2.
   d["ppo"].update(num_timesteps=400_000_000, num_envs=8192, episode_length=200,

@@ -162,7 +162,8 @@ def evaluate_split(env, policy_fn, cfg, num_episodes: int, split: str,
     sweep = np.arange(len(bank[0])) if rows is None else np.asarray(rows)
     if sweep.size == 0:
       raise ValueError(f"split {split!r} has no rows")
-  batch = min(int(cfg.eval.max_envs), num_episodes)
+  # A fixed batch size: every split reuses the one compiled rollout.
+  batch = int(cfg.eval.max_envs)
   n_batches = math.ceil(num_episodes / batch)
   jobs = [(s, b) for s in cfg.eval.seeds for b in range(n_batches)]
   parts = []

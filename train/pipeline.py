@@ -58,7 +58,7 @@ def _dir_digest(path: str) -> list[list[str]]:
 def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   """The config section (and extra inputs) a stage's fingerprint covers."""
   if stage == "objects":
-    d = cfg.objects.to_dict()
+    d = {k: v for k, v in cfg.objects.to_dict().items() if k != "workers"}
     if cfg.objects.import_dir:
       d["import_files"] = _dir_digest(cfg.objects.import_dir)
     return d
@@ -170,10 +170,11 @@ def _objects(ctx: Context) -> None:
   c = ctx.cfg.objects
   out = ctx.dirs["objects"]
   if c.import_dir:
-    objects.import_meshes(c.import_dir, out, scale=c.import_scale or None, seed=c.seed)
+    objects.import_meshes(c.import_dir, out, scale=c.import_scale or None,
+                          seed=c.seed, split=c.import_split)
   else:
     objects.make_dataset(out, c.n_per_category, c.seed,
-                         categories=list(c.categories) or None)
+                         categories=list(c.categories) or None, workers=c.workers)
 
 
 def _render(ctx: Context) -> None:

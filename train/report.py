@@ -112,16 +112,29 @@ def markdown(summary: dict[str, Any], bench: dict[str, Any] | None) -> str:
   lines.append("\nGSR: the paper's rule (5 cm of the goal for 20 consecutive "
                "steps); latched: within 5 cm on any step (UniDexGrasp's code).")
   if bench:
-    lines += ["\n## PPO throughput (train/bench.py)\n",
-              f"Device: {bench.get('device')}; command: `{bench.get('command')}`\n",
-              "| num_envs | env steps / s | compile + first epoch (s) |", "|---|---|---|"]
-    for r in bench.get("rows", []):
-      lines.append(f"| {r['num_envs']} | {_fmt(r['env_steps_per_s'], digits=0)} | "
-                   f"{_fmt(r['first_epoch_s'], digits=1)} |")
+    lines += _bench_lines(bench)
   abl = pathlib.Path(s["run_dir"]) / "eval" / "ablation.md"
   if abl.exists():
     lines += ["\n## Ablation\n", abl.read_text()]
   return "\n".join(lines) + "\n"
+
+
+def _bench_lines(bench: dict[str, Any]) -> list[str]:
+  lines = ["\n## PPO throughput (train/bench.py)\n",
+           f"Device: {bench.get('device')}; command: `{bench.get('command')}`\n",
+           "| num_envs | env steps / s (incl. learning) | compile + first epoch (s) |",
+           "|---|---|---|"]
+  for r in bench.get("rows", []):
+    lines.append(f"| {r['num_envs']} | {_fmt(r['env_steps_per_s'], digits=0)} | "
+                 f"{_fmt(r['first_epoch_s'], digits=1)} |")
+  return lines
+
+
+def markdown_bench_only(bench: dict[str, Any]) -> str:
+  return "\n".join(["# Training (Brax PPO teacher)\n",
+                    "No training run has been reported yet "
+                    "(`python -m second_grasp_jax.train.report RUN_DIR`)."]
+                   + _bench_lines(bench)) + "\n"
 
 
 def write(run_dir: io.PathLike, out_json: io.PathLike, out_md: io.PathLike) -> dict:

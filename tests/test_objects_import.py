@@ -173,3 +173,17 @@ def test_dexgraspnet_layout(tmp_path):
   np.testing.assert_allclose(c["box_half"][:2], s, rtol=1e-5)
   manifest = json.loads(path.read_text())
   assert manifest["skipped"] == [] and manifest["kind"] == "import"
+
+
+def test_cli_import(tmp_path, capsys):
+  from second_grasp_jax import cli
+  src = tmp_path / "src"
+  src.mkdir()
+  _box().export(src / "a.stl")
+  (src / "b.obj").write_text("")
+  rc = cli.main(["objects", "import", "--meshes", str(src), "--out", str(tmp_path / "o"),
+                 "--scale", "0.1", "--set", "collision.method=hull"])
+  assert rc == 0
+  assert "1 meshes imported, 1 skipped" in capsys.readouterr().out
+  (o,) = dataset.load_manifest(tmp_path / "o").objects
+  assert o.scale == 0.1 and o.scale_extent == "half_diagonal"

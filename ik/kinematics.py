@@ -37,7 +37,8 @@ class HandKinematics:
     chain: (P, nq) float32, 1 where joint j moves point p.
     is_hinge: (nq,) bool.
     tip_slice, palm_index: rows of fingertips (F) and of the palm site in the
-      point table; surface samples follow (`surface_slice`).
+      point table; inner-surface samples (`contact_slice`) and surface samples
+      (`surface_slice`) follow.
     lower, upper: (nq,) joint limits.
   """
   spec: HandSpec
@@ -49,6 +50,7 @@ class HandKinematics:
   is_hinge: np.ndarray
   tip_slice: slice
   palm_index: int
+  contact_slice: slice
   surface_slice: slice
   lower: np.ndarray
   upper: np.ndarray
@@ -73,14 +75,15 @@ def _chain_mask(m: mujoco.MjModel, bodies: np.ndarray) -> np.ndarray:
   return mask
 
 
-def sample_geom_surface(m: mujoco.MjModel, n_points: int,
-                        seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def sample_geom_surface(m: mujoco.MjModel, n_points: int, seed: int = 0
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
   """Area-uniform samples on the hand's collision primitives, in body frames.
 
   Supports spheres, capsules and boxes (the only hand geom types).
 
   Returns:
-    body: (n_points,) int32 body ids; local: (n_points, 3) float32 positions.
+    body: (n_points,) int32 body ids; local: (n_points, 3) float32 positions;
+    normal: (n_points, 3) float32 outward surface normals (body frame).
   """
   rng = np.random.default_rng(seed)
   areas, geoms = [], []
@@ -100,40 +103,84 @@ def sample_geom_surface(m: mujoco.MjModel, n_points: int,
   pick = rng.choice(len(geoms), size=n_points, p=areas / areas.sum())
   body = np.zeros(n_points, np.int32)
   local = np.zeros((n_points, 3))
+  normal = np.zeros((n_points, 3))
   for i, k in enumerate(pick):
     g = geoms[k]
     t, s = m.geom_type[g], m.geom_size[g]
     if t == mujoco.mjtGeom.mjGEOM_SPHERE:
       v = rng.normal(size=3)
-      p = s[0] * v / np.linalg.norm(v)
+      nv = v / np.linalg.norm(v)
+      p = s[0] * nv
     elif t == mujoco.mjtGeom.mjGEOM_CAPSULE:
       r, h = s[0], s[1]
       if rng.uniform() < (4 * np.pi * r * r) / (4 * np.pi * r * r + 4 * np.pi * r * h):
         v = rng.normal(size=3)
-        v /= np.linalg.norm(v)
-        p = r * v + np.array([0, 0, h * np.sign(v[2])])
+        nv = v / np.linalg.norm(v)
+        p = r * nv + np.array([0, 0, h * np.sign(nv[2])])
       else:
         phi = rng.uniform(0, 2 * np.pi)
+        nv = np.array([np.cos(phi), np.sin(phi), 0.0])
         p = np.array([r * np.cos(phi), r * np.sin(phi), rng.uniform(-h, h)])
     else:  # box: pick a face by area
       face_area = np.array([s[1] * s[2], s[0] * s[2], s[0] * s[1]])
       axis = rng.choice(3, p=face_area / face_area.sum())
-      p = rng.uniform(-s, s)
-      p[axis] = s[axis] * rng.choice([-1.0, 1.0])
+      p = rng.uniform(-s[:3], s[:3])
+      side = rng.choice([-1.0, 1.0])
+      p[axis] = s[axis] * side
+      nv = np.zeros(3)
+      nv[axis] = side
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, m.geom_quat[g])
     local[i] = m.geom_pos[g] + rot.reshape(3, 3) @ p
+    normal[i] = rot.reshape(3, 3) @ nv
     body[i] = m.geom_bodyid[g]
-  return body, local.astype(np.float32)
+  return body, local.astype(np.float32), normal.astype(np.float32)
 
 
-def make_kinematics(spec: HandSpec, n_surface: int = 0,
+def inner_surface_samples(spec: HandSpec, m: mujoco.MjModel, n_points: int,
+                          seed: int = 0, min_cos: float = 0.3
+                          ) -> tuple[np.ndarray, np.ndarray]:
+  """Samples on the grasping side of the hand: palm front and finger pads.
+
+  A surface sample is "inner" when, at the open pose, its outward normal has a
+  component > min_cos along the palm normal (the palm frame's +z), or (thumb) points
+  towards the palm's centre line. Returns (body (K,), local (K, 3)) spread by
+  farthest-point sampling.
+  """
+  body, local, normal = sample_geom_surface(m, 40 * n_points, seed + 1)
+  d = mujoco.MjData(m)
+  d.qpos[:] = spec.default_qpos
+  mujoco.mj_kinematics(m, d)
+  xmat = d.xmat.reshape(-1, 3, 3)[body]
+  world_p = d.xpos[body] + np.einsum("pij,pj->pi", xmat, local)
+  world_n = np.einsum("pij,pj->pi", xmat, normal)
+  to_axis = -world_p * np.array([0.0, 1.0, 1.0])   # towards the palm's x axis
+  to_axis /= np.linalg.norm(to_axis, axis=1, keepdims=True) + 1e-9
+  inner = (world_n[:, 2] > min_cos) | (np.sum(world_n * to_axis, 1) > 0.7)
+  idx = np.flatnonzero(inner)
+  # Farthest-point sampling for an even spread.
+  chosen = [idx[0]]
+  dmin = np.linalg.norm(world_p[idx] - world_p[idx[0]], axis=1)
+  for _ in range(min(n_points, len(idx)) - 1):
+    k = int(np.argmax(dmin))
+    chosen.append(idx[k])
+    dmin = np.minimum(dmin, np.linalg.norm(world_p[idx] - world_p[idx[k]], axis=1))
+  chosen = np.asarray(chosen)
+  return body[chosen], local[chosen]
+
+
+def make_kinematics(spec: HandSpec, n_surface: int = 0, n_contact: int = 0,
                     seed: int = 0) -> HandKinematics:
   """Builds the static IK tables of a hand.
+
+  Point table rows: F fingertip pads, the palm site, n_contact inner-surface
+  samples (`inner_surface_samples`, for the contact term), n_surface area-uniform
+  surface samples (for coverage).
 
   Args:
     spec: from `hands.load`.
     n_surface: number of collision-surface samples to track (0 = none).
+    n_contact: number of inner-surface samples for the contact term (0 = none).
     seed: sampling seed (the samples are a fixed part of the table).
   """
   m = spec.model()
@@ -143,8 +190,13 @@ def make_kinematics(spec: HandSpec, n_surface: int = 0,
   local = [np.asarray(m.site_pos[s], np.float32) for s in site_ids]
   body = np.asarray(body, np.int32)
   local = np.stack(local)
+  if n_contact:
+    cb, cl = inner_surface_samples(spec, m, n_contact, seed)
+    n_contact = len(cb)
+    body = np.concatenate([body, cb])
+    local = np.concatenate([local, cl])
   if n_surface:
-    sb, sl = sample_geom_surface(m, n_surface, seed)
+    sb, sl, _ = sample_geom_surface(m, n_surface, seed)
     body = np.concatenate([body, sb])
     local = np.concatenate([local, sl])
   f = spec.n_fingers
@@ -157,7 +209,8 @@ def make_kinematics(spec: HandSpec, n_surface: int = 0,
       point_body=body, point_local=local, chain=chain,
       is_hinge=np.asarray(m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE),
       tip_slice=slice(0, f), palm_index=f,
-      surface_slice=slice(f + 1, f + 1 + n_surface),
+      contact_slice=slice(f + 1, f + 1 + n_contact),
+      surface_slice=slice(f + 1 + n_contact, f + 1 + n_contact + n_surface),
       lower=m.jnt_range[:, 0].astype(np.float32),
       upper=m.jnt_range[:, 1].astype(np.float32))
 
@@ -217,7 +270,9 @@ def points_and_jacobian(kin: HandKinematics, h: jax.Array,
 
 
 @functools.lru_cache(maxsize=None)
-def load_kinematics(hand: str, n_surface: int = 0, seed: int = 0) -> HandKinematics:
+def load_kinematics(hand: str, n_surface: int = 0, n_contact: int = 0,
+                    seed: int = 0) -> HandKinematics:
   """Cached `make_kinematics(hands.load(hand), ...)`."""
   from second_grasp_jax import hands
-  return make_kinematics(hands.load(hand), n_surface=n_surface, seed=seed)
+  return make_kinematics(hands.load(hand), n_surface=n_surface,
+                         n_contact=n_contact, seed=seed)

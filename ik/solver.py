@@ -12,11 +12,17 @@ by the appendix's alternating procedure, `iterations` times (12 by default):
      violated). W = diag(wrist_weight x6, 1 x n_joints) (W = I: the plain DLS step).
 Fingers whose region is empty contribute zero rows (zero residual, zero step).
 
-Optional keep-out term (`keepout_weight > 0`): the palm site (and any surface
-sample rows given) must stay `keepout_margin` outside the object, judged against
-the local tangent plane of the nearest contact point: g = (s - y) . n_y; when
-g < margin (and the point is within `keepout_radius` of y, where the tangent plane
-is a fair local model) a row w (g - margin) with Jacobian w n_y^T J_s joins e.
+Optional terms beyond the paper's objective, off by default, judged against the
+local tangent plane of the nearest contact point y (normal n_y) of a hand point s:
+g = (s - y) . n_y, active only within `keepout_radius` of y:
+- keep-out (`keepout_weight > 0`): the palm site stays `keepout_margin` outside,
+  a row w (g - margin) while g < margin;
+- contact (`contact_weight > 0`): K inner-surface samples (palm front, finger
+  pads; `kinematics.inner_surface_samples`) are drawn onto the surface, a row
+  w g while g < `contact_band` (two-sided: it also pushes them out). This raises
+  contact coverage (an enveloping rather than a fingertip-only grasp).
+With more rows than joints the same DLS step is taken in joint space,
+dh = -(W J^T J + lambda^2 I)^-1 W J^T e (identical by the push-through identity).
 
 Everything has fixed shapes and runs under `jax.jit` + `jax.vmap` over (object,
 intent) rows; `lax.scan` carries h through the iterations.
@@ -44,9 +50,12 @@ class SolverParams:
   step_size: float = 1.0       # eta
   wrist_weight: float = 1.0    # W on the 6 wrist DoF (1 = plain DLS)
   standoff: float = 0.01       # init fingertip clearance (m)
-  keepout_weight: float = 0.0  # 0 = off
+  keepout_weight: float = 0.0  # palm keep-out rows; 0 = off
   keepout_margin: float = 0.005
   keepout_radius: float = 0.05
+  contact_weight: float = 0.0  # inner-surface contact rows; 0 = off (paper)
+  contact_band: float = 0.03   # attract inner samples closer than this (m)
+  contact_points: int = 0      # K inner samples (the kinematics table's n_contact)
   min_spread: float = 1e-3
 
 
@@ -71,18 +80,23 @@ def nearest_targets(tips: jax.Array, points: jax.Array,
   return y, has
 
 
-def _keepout_rows(p, jac, points, normals, valid, params: SolverParams):
-  """Keep-out residual rows (K,) and their Jacobian (K, nq)."""
+def _surface_rows(p, jac, points, normals, valid, weight, target_gap, upper,
+                  radius):
+  """Tangent-plane rows: w (g - target_gap) where g = (p - y) . n_y < upper.
+
+  y is the nearest valid contact point of each hand point p (K, 3), n_y its
+  normal; rows are active only within `radius` of y (where the tangent plane is a
+  fair local model of the surface). Returns rows (K,) and their Jacobian (K, nq).
+  """
   d2 = jnp.sum((p[:, None, :] - points[None, :, :]) ** 2, axis=-1)
   d2 = jnp.where(valid[None, :], d2, jnp.inf)
   idx = jnp.argmin(d2, axis=1)
   y, n = points[idx], normals[idx]
   gap = jnp.sum((p - y) * n, axis=-1)
-  near = jnp.sqrt(jnp.min(d2, axis=1)) < params.keepout_radius
-  active = (gap < params.keepout_margin) & near & jnp.any(valid)
-  w = params.keepout_weight
-  rows = jnp.where(active, w * (gap - params.keepout_margin), 0.0)
-  jrows = jnp.where(active[:, None], w * jnp.einsum("kc,kcj->kj", n, jac), 0.0)
+  near = jnp.sqrt(jnp.min(d2, axis=1)) < radius
+  active = (gap < upper) & near & jnp.any(valid)
+  rows = jnp.where(active, weight * (gap - target_gap), 0.0)
+  jrows = jnp.where(active[:, None], weight * jnp.einsum("kc,kcj->kj", n, jac), 0.0)
   return rows, jrows
 
 
@@ -111,22 +125,40 @@ def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
     residual: () RMS fingertip-to-region distance at h (before the step);
     targets: (F, 3) the nearest targets used.
   """
-  rows = np.arange(kin.n_fingers + 1) if params.keepout_weight > 0 else kin.tip_slice
-  p, jac = kin_lib.points_and_jacobian(kin, h, rows)
-  tips, jtips = p[:kin.n_fingers], jac[:kin.n_fingers]
+  f = kin.n_fingers
+  use_contact = params.contact_weight > 0
+  use_palm = params.keepout_weight > 0
+  if use_contact and kin.contact_slice.stop - kin.contact_slice.start == 0:
+    raise ValueError("contact_weight > 0 needs a kinematics table with contact "
+                     "samples (load_kinematics(hand, n_contact=...))")
+  stop = kin.contact_slice.stop if use_contact else (f + 1 if use_palm else f)
+  p, jac = kin_lib.points_and_jacobian(kin, h, slice(0, stop))
+  tips, jtips = p[:f], jac[:f]
   y, has = nearest_targets(tips, points, masks)
-  e = ((tips - y) * has[:, None]).reshape(-1)                     # (3F,)
-  jmat = (jtips * has[:, None, None]).reshape(-1, kin.nq)          # (3F, nq)
-  if params.keepout_weight > 0:
-    r, jr = _keepout_rows(p[kin.n_fingers:], jac[kin.n_fingers:], points,
-                          normals, valid, params)
-    e = jnp.concatenate([e, r])
-    jmat = jnp.concatenate([jmat, jr], axis=0)
+  e = [((tips - y) * has[:, None]).reshape(-1)]                    # (3F,)
+  jrows = [(jtips * has[:, None, None]).reshape(-1, kin.nq)]        # (3F, nq)
+  if use_palm:
+    r, jr = _surface_rows(p[f:f + 1], jac[f:f + 1], points, normals, valid,
+                          params.keepout_weight, params.keepout_margin,
+                          params.keepout_margin, params.keepout_radius)
+    e.append(r)
+    jrows.append(jr)
+  if use_contact:
+    r, jr = _surface_rows(p[f + 1:stop], jac[f + 1:stop], points, normals, valid,
+                          params.contact_weight, 0.0, params.contact_band,
+                          params.keepout_radius)
+    e.append(r)
+    jrows.append(jr)
+  e = jnp.concatenate(e)
+  jmat = jnp.concatenate(jrows, axis=0)
   wdiag = jnp.concatenate([jnp.full(6, params.wrist_weight, jnp.float32),
                            jnp.ones(kin.nq - 6, jnp.float32)])
   jw = jmat * wdiag[None, :]
-  lhs = jw @ jmat.T + (params.damping ** 2) * jnp.eye(jmat.shape[0])
-  dh = -jw.T @ jnp.linalg.solve(lhs, e)
+  lam2 = params.damping ** 2
+  if jmat.shape[0] <= kin.nq:   # row space: (J W J^T + lambda^2 I)^-1, paper form
+    dh = -jw.T @ jnp.linalg.solve(jw @ jmat.T + lam2 * jnp.eye(jmat.shape[0]), e)
+  else:                         # the same step in joint space (push-through)
+    dh = -jnp.linalg.solve(jw.T @ jmat + lam2 * jnp.eye(kin.nq), jw.T @ e)
   h_new = jnp.clip(h + params.step_size * dh, kin.lower, kin.upper)
   n = jnp.maximum(jnp.sum(has), 1)
   residual = jnp.sqrt(jnp.sum(e[:3 * kin.n_fingers] ** 2) / n)

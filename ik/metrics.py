@@ -1,0 +1,67 @@
+"""Pseudo-pose metrics: contact coverage Cov.@tau and penetration.
+
+Cov.@tau (the paper's pseudo-pose table, after Wei et al. 2024 / Ma et al. 2025):
+the percentage of hand surface points whose signed distance to the object surface
+lies within [-tau, tau]. Hand surface points are area-uniform samples on the hand's
+collision primitives (`kinematics.sample_geom_surface`), posed by MJX kinematics at
+h; distances come from trimesh (closest point on the mesh, sign from containment).
+We also report `inside`: the percentage of surface points deeper than 5 mm inside
+the object (a pose that "covers" by sinking into the object is not a good pose).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import numpy as np
+import trimesh
+
+from second_grasp_jax.ik import kinematics as kin_lib
+
+TAUS = (0.002, 0.005)
+
+
+@functools.lru_cache(maxsize=8)
+def surface_kinematics(hand: str, n_surface: int = 1024, seed: int = 0):
+  """(kin, jitted f(h (B, nq)) -> (B, S, 3)) for hand surface samples."""
+  kin = kin_lib.load_kinematics(hand, n_surface=n_surface, seed=seed)
+  f = jax.jit(jax.vmap(lambda h: kin_lib.points(kin, h, kin.surface_slice)))
+  return kin, f
+
+
+def signed_distance(mesh: trimesh.Trimesh, pts: np.ndarray) -> np.ndarray:
+  """(S,) signed distance of pts to the mesh surface, positive inside (trimesh)."""
+  return trimesh.proximity.signed_distance(mesh, np.asarray(pts, np.float64))
+
+
+def coverage(mesh: trimesh.Trimesh, hand_points: np.ndarray,
+             taus=TAUS) -> dict:
+  """Cov.@tau (%) for each tau, and `inside` (%), for one posed hand.
+
+  Args:
+    mesh: the object, same frame as the points.
+    hand_points: (S, 3) hand surface samples at the pose.
+    taus: thresholds in metres.
+  """
+  sd = signed_distance(mesh, hand_points)
+  out = {f"cov{int(round(t * 1000))}": float(100.0 * np.mean(np.abs(sd) <= t))
+         for t in taus}
+  out["inside"] = float(100.0 * np.mean(sd > 0.005))
+  return out
+
+
+def coverage_batch(hand: str, meshes: list, h: np.ndarray,
+                   n_surface: int = 1024) -> dict:
+  """Mean coverage over rows: meshes[i] posed against hand configuration h[i].
+
+  Returns:
+    dict cov2, cov5, inside: means (%) over rows; per_row: list of dicts.
+  """
+  _, f = surface_kinematics(hand, n_surface)
+  pts = np.asarray(f(np.asarray(h, np.float32)))
+  rows = [coverage(m, p) for m, p in zip(meshes, pts)]
+  keys = rows[0].keys() if rows else ("cov2", "cov5", "inside")
+  out = {k: float(np.mean([r[k] for r in rows])) if rows else 0.0 for k in keys}
+  out["per_row"] = rows
+  return out

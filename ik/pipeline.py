@@ -1,0 +1,218 @@
+"""contact_maps.npz -> pseudo_poses.npz for one hand (batched, resumable).
+
+`run_ik(maps_dir, hand, out_dir=None, cfg=None) -> Path` reads
+`maps_dir/contact_maps.npz` (+ `manifest.json` when present) and writes, under
+`out_dir` (default `maps_dir/../ik/<hand>`, the run-directory layout):
+
+  pseudo_poses.npz, rows aligned with contact_maps.npz (M rows):
+    h (M, nq)                 full hand configuration (wrist 6 + joints)
+    theta (M, n_joints)       finger joints, the pseudo-pose label theta*
+    wrist_pos (M, 3)          wrist slides (= palm-site position, object frame)
+    wrist_rot (M, 3)          wrist hinge angles (intrinsic X-Y-Z)
+    residual (M,)             RMS fingertip-to-region distance (m) at h
+    fingertip_targets (M, F, 3)  nearest region point of each finger at h
+    fingertips (M, F, 3)      fingertip pad positions at h
+    h0 (M, nq)                the initial pose
+    status (M,) int8          0 ok, 1 empty map, 2 single point, 3 collinear
+  manifest.json: hand, joint/finger names, config, input sha256, fingerprint,
+    counts per status, rows that used a fallback (with object id), timings.
+
+Rows are solved in chunks of `batch_size` (one jit compile, padded last chunk);
+each finished chunk is saved under `chunks/`, so an interrupted run resumes.
+A finished output whose fingerprint matches is left as is.
+"""
+
+from __future__ import annotations
+
+import pathlib
+import time
+
+import numpy as np
+
+from second_grasp_jax import config as config_lib
+from second_grasp_jax import io
+from second_grasp_jax.progress import progress, warn
+
+OUT_FILE = "pseudo_poses.npz"
+MAPS_FILE = "contact_maps.npz"
+
+
+def default_config() -> config_lib.ConfigDict:
+  """IK settings (see solver.SolverParams for their meaning)."""
+  return config_lib.locked({
+      "iterations": 12,
+      "damping": 0.02,
+      "step_size": 1.0,
+      "wrist_weight": 1.0,
+      "standoff": 0.01,
+      "keepout_weight": 0.0,
+      "keepout_margin": 0.005,
+      "keepout_radius": 0.05,
+      "contact_weight": 0.0,
+      "contact_band": 0.03,
+      "contact_points": 0,
+      "min_spread": 0.001,
+      "batch_size": 1024,
+  })
+
+
+def solver_params(cfg: config_lib.ConfigDict):
+  from second_grasp_jax.ik import solver
+  d = {k: v for k, v in cfg.to_dict().items() if k != "batch_size"}
+  return solver.SolverParams(**d)
+
+
+def _row_names(manifest: dict | None, m: int) -> list[str]:
+  rows = (manifest or {}).get("rows")
+  if isinstance(rows, list) and len(rows) == m:
+    return [str(r.get("object_id", i)) + ":" + str(r.get("part", ""))
+            if isinstance(r, dict) else str(i) for i, r in enumerate(rows)]
+  return [f"row{i}" for i in range(m)]
+
+
+def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
+                 valid: np.ndarray, cfg: config_lib.ConfigDict | None = None,
+                 chunk_dir: pathlib.Path | None = None, fingerprint: str = "",
+                 show_progress: bool = True) -> dict[str, np.ndarray]:
+  """Solves every row of (M, N) contact-map arrays; returns the output arrays.
+
+  Args:
+    hand: hand name.
+    points, normals: (M, N, 3); valid: (M, N) bool.
+    cfg: `default_config()` with overrides.
+    chunk_dir: where finished chunks are kept for resuming (None: no caching).
+    fingerprint: tags the chunk files (a stale chunk is never reused).
+    show_progress: progress bar on stderr.
+  """
+  from second_grasp_jax.ik import kinematics, solver
+  cfg = cfg or default_config()
+  params = solver_params(cfg)
+  kin = kinematics.load_kinematics(hand, n_contact=params.contact_points)
+  fn = solver.batched_solver(kin, params)
+  m = points.shape[0]
+  bs = max(1, min(int(cfg.batch_size), m))
+  parts = []
+  starts = range(0, m, bs)
+  it = progress(starts, desc=f"ik {hand}", total=len(starts), unit="chunk") \
+      if show_progress else starts
+  for s in it:
+    path = chunk_dir / f"chunk_{s:08d}_{fingerprint}.npz" if chunk_dir else None
+    if path is not None and path.exists():
+      parts.append(io.read_npz(path))
+      continue
+    e = min(s + bs, m)
+    pad = bs - (e - s)
+    def take(a):
+      a = a[s:e]
+      return np.concatenate([a, np.zeros((pad,) + a.shape[1:], a.dtype)]) if pad else a
+    out = fn(take(points).astype(np.float32), take(normals).astype(np.float32),
+             take(valid).astype(bool))
+    tips = jax_points(kin, out["h"])
+    part = {k: np.asarray(v)[:e - s] for k, v in out.items()
+            if k in ("h", "h0", "residual", "targets", "status")}
+    part["fingertips"] = np.asarray(tips)[:e - s]
+    if path is not None:
+      io.write_npz(path, **part)
+    parts.append(part)
+  cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+  h = cat["h"].astype(np.float32)
+  return {
+      "h": h, "theta": h[:, 6:], "wrist_pos": h[:, :3], "wrist_rot": h[:, 3:6],
+      "residual": cat["residual"].astype(np.float32),
+      "fingertip_targets": cat["targets"].astype(np.float32),
+      "fingertips": cat["fingertips"].astype(np.float32),
+      "h0": cat["h0"].astype(np.float32),
+      "status": cat["status"].astype(np.int8),
+  }
+
+
+def jax_points(kin, h):
+  """(B, F, 3) fingertip pads for (B, nq) configurations (jitted, cached)."""
+  import jax
+  from second_grasp_jax.ik import kinematics
+  fn = _TIP_FNS.get(id(kin))
+  if fn is None:
+    fn = jax.jit(jax.vmap(lambda q: kinematics.points(kin, q, kin.tip_slice)))
+    _TIP_FNS[id(kin)] = fn
+  return fn(h)
+
+
+_TIP_FNS: dict = {}
+
+
+def run_ik(maps_dir, hand: str, out_dir=None,
+           cfg: config_lib.ConfigDict | None = None) -> pathlib.Path:
+  """Writes pseudo_poses.npz + manifest.json for one hand (module docstring).
+
+  Raises:
+    ValueError: naming the file or array when the contact maps are malformed.
+  """
+  from second_grasp_jax import hands
+  from second_grasp_jax.ik import assign
+  maps_dir = pathlib.Path(maps_dir)
+  maps_path = maps_dir / MAPS_FILE
+  if not maps_path.exists():
+    raise ValueError(f"no {MAPS_FILE} in {maps_dir}")
+  spec = hands.load(hand)
+  cfg = cfg or default_config()
+  out_dir = pathlib.Path(out_dir) if out_dir else maps_dir.parent / "ik" / spec.name
+  maps = io.read_npz(maps_path)
+  for key in ("points", "normals", "valid"):
+    if key not in maps:
+      raise ValueError(f"{maps_path}: missing array {key!r}")
+  points, normals, valid = maps["points"], maps["normals"], maps["valid"]
+  if points.ndim != 3 or points.shape[-1] != 3 or normals.shape != points.shape \
+      or valid.shape != points.shape[:2]:
+    raise ValueError(f"{maps_path}: expected points/normals (M, N, 3) and valid "
+                     f"(M, N), got {points.shape}, {normals.shape}, {valid.shape}")
+  manifest_in = None
+  if (maps_dir / "manifest.json").exists():
+    manifest_in = io.read_json(maps_dir / "manifest.json")
+  in_sha = io.file_sha256(maps_path)
+  fp = io.tree_fingerprint(in_sha, spec.name, spec.mjcf, cfg.to_dict(), "ik-v1")
+  out_path = out_dir / OUT_FILE
+  man_path = out_dir / "manifest.json"
+  if out_path.exists() and man_path.exists():
+    try:
+      if io.read_json(man_path).get("fingerprint") == fp:
+        return out_path
+    except (OSError, ValueError):
+      pass
+  t0 = time.time()
+  arrays = solve_arrays(spec.name, points, normals, valid, cfg,
+                        chunk_dir=out_dir / "chunks", fingerprint=fp)
+  elapsed = time.time() - t0
+  names = _row_names(manifest_in, points.shape[0])
+  fallback = []
+  for i, s in enumerate(arrays["status"]):
+    if s != assign.OK:
+      fallback.append({"row": i, "name": names[i],
+                       "status": assign.STATUS_NAMES[int(s)]})
+      if s == assign.EMPTY:
+        warn(f"ik {spec.name}: contact map {names[i]} (row {i}) is empty; its "
+             "pose is the initial pose (status 'empty')")
+  io.write_npz(out_path, **arrays)
+  io.write_json(man_path, {
+      "hand": spec.name,
+      "joint_names": list(spec.joint_names),
+      "finger_names": list(spec.finger_names),
+      "fingertip_sites": list(spec.fingertip_sites),
+      "rows": int(points.shape[0]),
+      "contact_maps": str(maps_path),
+      "contact_maps_sha256": in_sha,
+      "config": cfg.to_dict(),
+      "fingerprint": fp,
+      "status_counts": {n: int(np.sum(arrays["status"] == k))
+                        for k, n in enumerate(assign.STATUS_NAMES)},
+      "fallback_rows": fallback,
+      "residual_mm": {"mean": float(1000 * np.mean(arrays["residual"])),
+                      "median": float(1000 * np.median(arrays["residual"]))},
+      "seconds": elapsed,
+  })
+  for p in (out_dir / "chunks").glob("chunk_*.npz"):
+    p.unlink()
+  try:
+    (out_dir / "chunks").rmdir()
+  except OSError:
+    pass
+  return out_path

@@ -1,7 +1,8 @@
 """Brax training wrappers for `LiftEnv` (whose state holds `data`, not
 `pipeline_state`, so Brax's own AutoResetWrapper does not fit).
 
-`wrap_for_brax_training(env, episode_length, action_repeat)` = vmap, Brax's
+`wrap_for_brax_training(env, episode_length, action_repeat)` = vmap (objects
+spread evenly over the worlds: every bank row is used once B >= K), Brax's
 EpisodeWrapper (step count, truncation, summed episode metrics), then our
 AutoResetWrapper: a finished world goes back to its first state (data, obs and
 the env's own info: counters, success flags), as MuJoCo Playground does. A
@@ -57,6 +58,25 @@ class Wrapper:
     if name == "__setstate__":
       raise AttributeError(name)
     return getattr(self.env, name)
+
+
+class ObjectVmapWrapper(Wrapper):
+  """Vectorises the env and spreads the bank's objects evenly over the worlds.
+
+  reset(rng (B, 2)): world b gets bank row perm[b % K] for a random permutation
+  perm of the K rows (drawn from rng[0]), so a batch of B >= K worlds holds every
+  object, and B < K worlds hold B distinct objects.
+  """
+
+  def reset(self, rng: jax.Array):
+    num_worlds = rng.shape[0]
+    size = self.env.unwrapped.bank.size
+    perm = jax.random.permutation(jax.random.fold_in(rng[0], 7), size)
+    rows = perm[jnp.arange(num_worlds) % size]
+    return jax.vmap(self.env.reset_with_object)(rng, rows)
+
+  def step(self, state, action: jax.Array):
+    return jax.vmap(self.env.step)(state, action)
 
 
 class AutoResetWrapper(Wrapper):
@@ -119,6 +139,6 @@ def wrap_for_brax_training(
     raise ValueError("randomization_fn is not supported by LiftEnv: each world "
                      "already holds its own object (see envs/README.md)")
   compat.install()  # brax 0.14.2 needs jax.device_put_replicated
-  env = brax_training.VmapWrapper(env)
+  env = ObjectVmapWrapper(env)
   env = brax_training.EpisodeWrapper(env, episode_length, action_repeat)
   return AutoResetWrapper(env)

@@ -1,0 +1,216 @@
+"""Env throughput: control steps per second with the full reward, many objects.
+
+    python -m second_grasp_jax.envs.bench                  # 1,024 / 4,096 / 16,384 worlds
+    python -m second_grasp_jax.envs.bench --quick          # small CPU run
+    python -m second_grasp_jax.envs.bench --worlds 64 --steps 20 --impl jax
+
+Each world count builds the Brax-wrapped env (vmap + episode bookkeeping +
+auto-reset, exactly what PPO runs) over a synthetic bank of `--objects` distinct
+random box/capsule objects (or a run's data dirs via --set data.*=...), jits a
+`lax.scan` of `--steps` control steps with random actions, and times it after
+compilation. MuJoCo Playground's LeapCubeReorient runs in the same process as
+the peer reference when it can be built (it needs mujoco_menagerie's LEAP
+meshes, which playground 0.2.0 fetches at run time; offline it cannot).
+Writes docs/results/env.json and docs/benchmarks/env.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import pathlib
+import platform
+import sys
+import time
+
+
+def _cpu_model() -> str:
+  try:
+    for line in open("/proc/cpuinfo"):
+      if line.startswith("model name"):
+        return line.split(":", 1)[1].strip()
+  except OSError:
+    pass
+  return platform.processor() or "unknown"
+
+
+def _time_rollout(reset, step, num_worlds: int, num_steps: int, action_size: int,
+                  seed: int = 0):
+  """Compiles and times `num_steps` steps of a batched env; returns stats."""
+  import jax  # pylint: disable=g-import-not-at-top
+  import jax.numpy as jnp  # pylint: disable=g-import-not-at-top
+
+  def rollout(state, key):
+    def body(carry, k):
+      s = carry
+      a = jax.random.uniform(k, (num_worlds, action_size), minval=-1.0, maxval=1.0)
+      s = step(s, a)
+      return s, (jnp.mean(s.reward), jnp.sum(s.metrics.get(
+          "nan_resets", jnp.zeros(num_worlds))))
+    keys = jax.random.split(key, num_steps)
+    return jax.lax.scan(body, state, keys)
+
+  reset_j = jax.jit(reset)
+  roll_j = jax.jit(rollout)
+  t0 = time.perf_counter()
+  state = reset_j(jax.random.split(jax.random.PRNGKey(seed), num_worlds))
+  jax.block_until_ready(state)
+  t_reset = time.perf_counter() - t0
+  t0 = time.perf_counter()
+  out = roll_j(state, jax.random.PRNGKey(seed + 1))
+  jax.block_until_ready(out)
+  t_compile = time.perf_counter() - t0
+  state = out[0]
+  t0 = time.perf_counter()
+  out = roll_j(state, jax.random.PRNGKey(seed + 2))
+  jax.block_until_ready(out)
+  t_run = time.perf_counter() - t0
+  rewards, nan_resets = out[1]
+  return dict(
+      steps_per_s=num_worlds * num_steps / t_run, run_s=t_run,
+      reset_and_compile_s=t_reset, rollout_compile_s=t_compile,
+      mean_reward=float(jnp.mean(rewards)), nan_resets=float(jnp.sum(nan_resets)),
+  ), state
+
+
+def bench_lift(args) -> dict:
+  import jax  # pylint: disable=g-import-not-at-top
+  import numpy as np  # pylint: disable=g-import-not-at-top
+  from second_grasp_jax import config as config_lib  # pylint: disable=g-import-not-at-top
+  from second_grasp_jax import envs  # pylint: disable=g-import-not-at-top
+  from second_grasp_jax.envs import lift  # pylint: disable=g-import-not-at-top
+
+  cfg = lift.default_config(args.env)
+  cfg = config_lib.apply_overrides(cfg, {"impl": args.impl,
+                                         "data.synthetic_objects": args.objects})
+  cfg = config_lib.apply_overrides(cfg, args.set)
+  env = envs.load(args.env, config=cfg)
+  results, distinct = {}, 0
+  for n in args.worlds:
+    wrapped = envs.wrap_for_brax_training(env, episode_length=cfg.episode_length)
+    stats, state = _time_rollout(wrapped.reset, wrapped.step, n, args.steps,
+                                 env.action_size)
+    ids = np.asarray(state.info["object_id"])
+    stats["distinct_objects"] = int(len(np.unique(ids)))
+    distinct = max(distinct, stats["distinct_objects"])
+    results[str(n)] = stats
+    print(f"{args.env} impl={args.impl} worlds={n}: "
+          f"{stats['steps_per_s']:,.0f} control steps/s "
+          f"({stats['distinct_objects']} distinct objects, compile "
+          f"{stats['rollout_compile_s']:.1f} s, nan_resets {stats['nan_resets']:.0f})",
+          flush=True)
+    del wrapped, state
+  return dict(results=results, distinct=distinct, bank_rows=env.bank.size,
+              config=cfg.to_dict(), devices=[str(d) for d in jax.devices()])
+
+
+def bench_playground(num_worlds: int, num_steps: int) -> dict:
+  """MuJoCo Playground's LeapCubeReorient, timed the same way (guarded)."""
+  try:
+    from mujoco_playground._src import wrapper as pg_wrapper  # pylint: disable=g-import-not-at-top
+    from mujoco_playground._src.manipulation.leap_hand import reorient  # pylint: disable=g-import-not-at-top
+    env = reorient.CubeReorient()
+    wrapped = pg_wrapper.wrap_for_brax_training(
+        env, episode_length=env._config.episode_length)  # pylint: disable=protected-access
+    stats, _ = _time_rollout(wrapped.reset, wrapped.step, num_worlds, num_steps,
+                             env.action_size)
+    stats["ctrl_dt"] = float(env._config.ctrl_dt)  # pylint: disable=protected-access
+    stats["sim_dt"] = float(env._config.sim_dt)  # pylint: disable=protected-access
+    print(f"playground LeapCubeReorient worlds={num_worlds}: "
+          f"{stats['steps_per_s']:,.0f} control steps/s", flush=True)
+    return {"ok": True, "results": {str(num_worlds): stats}}
+  except Exception as e:  # pylint: disable=broad-except
+    msg = f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+    print(f"playground LeapCubeReorient not run: {msg}", flush=True)
+    return {"ok": False, "error": msg}
+
+
+def _markdown(report: dict) -> str:
+  lines = [
+      "# Environment throughput (MJX lift env)", "",
+      f"Command: `{report['command']}`  ",
+      f"Machine: {report['machine']}; jax devices {report['devices']}; "
+      f"impl={report['impl']}; measured {report['date']}.", "",
+      f"Control at {1 / report['ctrl_dt']:.0f} Hz, {report['substeps']} substeps "
+      f"of {report['sim_dt'] * 1000:.2f} ms; full reward, Brax episode + "
+      "auto-reset wrappers; random actions; synthetic objects "
+      f"({report['bank_rows']} bank rows).", "",
+      "| env | worlds | distinct objects | control steps/s | compile (s) | nan resets |",
+      "|---|---:|---:|---:|---:|---:|",
+  ]
+  for n, s in report["lift"].items():
+    lines.append(f"| {report['env']} | {n} | {s['distinct_objects']} | "
+                 f"{s['steps_per_s']:,.0f} | {s['rollout_compile_s']:.1f} | "
+                 f"{s['nan_resets']:.0f} |")
+  pg = report["playground"]
+  if pg.get("ok"):
+    for n, s in pg["results"].items():
+      lines.append(f"| Playground LeapCubeReorient (peer) | {n} | 1 | "
+                   f"{s['steps_per_s']:,.0f} | {s['rollout_compile_s']:.1f} | - |")
+  else:
+    lines += ["", f"Playground LeapCubeReorient (peer) was not run: {pg['error']}"]
+  lines += ["", "Numbers are only those this command produced on the machine named "
+            "above."]
+  return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+  parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  parser.add_argument("--env", default="ShadowLift")
+  parser.add_argument("--worlds", type=int, nargs="+", default=[1024, 4096, 16384])
+  parser.add_argument("--steps", type=int, default=100)
+  parser.add_argument("--objects", type=int, default=512)
+  parser.add_argument("--impl", default="jax", choices=("jax", "warp"))
+  parser.add_argument("--playground-worlds", type=int, default=4096)
+  parser.add_argument("--no-playground", action="store_true")
+  parser.add_argument("--quick", action="store_true",
+                      help="CPU-sized run: 32 worlds, 10 steps, 32 objects")
+  parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                      help="env config override (repeatable)")
+  parser.add_argument("--out-json", default="docs/results/env.json")
+  parser.add_argument("--out-md", default="docs/benchmarks/env.md")
+  args = parser.parse_args(argv)
+  if args.quick:
+    args.worlds, args.steps, args.objects = [32], 10, 32
+    args.playground_worlds = 32
+  from second_grasp_jax import io  # pylint: disable=g-import-not-at-top
+  import jax  # pylint: disable=g-import-not-at-top
+
+  lift_report = bench_lift(args)
+  pg = ({"ok": False, "error": "skipped (--no-playground)"} if args.no_playground
+        else bench_playground(args.playground_worlds, args.steps))
+  cfg = lift_report["config"]
+  gpu = next((d.device_kind for d in jax.devices() if d.platform == "gpu"), None)
+  report = {
+      "gpu": gpu,
+      "cpu": f"{_cpu_model()} ({os.cpu_count()} cores)",
+      "machine": gpu or f"{_cpu_model()} ({os.cpu_count()} cores, CPU only)",
+      "devices": lift_report["devices"],
+      "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+      "command": "python -m second_grasp_jax.envs.bench " + " ".join(
+          sys.argv[1:] if argv is None else argv),
+      "env": args.env, "impl": args.impl, "steps": args.steps,
+      "ctrl_dt": cfg["ctrl_dt"], "sim_dt": cfg["sim_dt"],
+      "substeps": round(cfg["ctrl_dt"] / cfg["sim_dt"]),
+      "bank_rows": lift_report["bank_rows"],
+      "distinct_objects": lift_report["distinct"],
+      "control_steps_per_s": {n: s["steps_per_s"]
+                              for n, s in lift_report["results"].items()},
+      "playground_leap_steps_per_s": (
+          {n: s["steps_per_s"] for n, s in pg["results"].items()} if pg.get("ok")
+          else {str(args.playground_worlds): None}),
+      "lift": lift_report["results"], "playground": pg,
+      "config": cfg,
+  }
+  io.write_json(pathlib.Path(args.out_json), report)
+  io.write_text(pathlib.Path(args.out_md), _markdown(report))
+  print(json.dumps({k: report[k] for k in ("gpu", "control_steps_per_s",
+                                           "distinct_objects",
+                                           "playground_leap_steps_per_s")}))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -128,3 +128,14 @@ def test_failed_draw_is_redrawn_deterministically(tmp_path, monkeypatch):
                                                  config_overrides={"collision.method": "hull"}))
   (o,) = m.objects
   assert o.seed == dataset.instance_seed(first, "can", 1) and m.skipped == []
+
+
+def test_assemble_rejects_disconnected_parts_and_drops_specks():
+  S = cats.S
+  with pytest.raises(S.ShapeError, match="disconnected"):
+    S.assemble([("a", S.box([0.01] * 3)), ("b", S.box([0.01] * 3, [0.05, 0, 0]))], ["a", "b"])
+  # This draw leaves a round-off speck beside the solid on x86-64: it is dropped.
+  lm, _ = cats.generate("knife", 90106)
+  mesh = lm.to_trimesh()
+  assert mesh.is_watertight and len(mesh.split(only_watertight=False)) == 1
+  assert set(np.unique(lm.face_part)) == {0, 1}

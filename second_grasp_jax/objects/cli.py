@@ -16,7 +16,6 @@ def _make(args: argparse.Namespace) -> int:
 
 
 def _import(args: argparse.Namespace) -> int:
-  from second_grasp_jax.objects import meshio  # noqa: F401  (fails fast if missing)
   from second_grasp_jax.objects import dataset
   path = dataset.import_meshes(args.meshes, args.out, scale=args.scale, seed=args.seed,
                                split=args.split, config_overrides=args.set)

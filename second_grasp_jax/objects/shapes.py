@@ -20,6 +20,7 @@ import trimesh
 REVOLVE_SEGMENTS = 48
 TUBE_SIDES = 16
 SPHERE_SEGMENTS = 16
+MAX_SPECK_FRACTION = 1e-3  # bodies smaller than this share of the solid are dropped
 
 
 class ShapeError(ValueError):
@@ -213,8 +214,15 @@ def assemble(parts: Sequence[tuple[str, mf.Manifold]], part_names: Sequence[str]
     id_to_part[solid.original_id()] = names.index(name)
     originals.append(solid)
   union = _check(mf.Manifold.batch_boolean(originals, mf.OpType.Add), "union")
-  if len(union.decompose()) != 1:
-    raise ShapeError(f"union has {len(union.decompose())} disconnected bodies")
+  bodies = union.decompose()
+  if len(bodies) > 1:
+    # Float round-off can leave a speck (a few triangles) beside the solid: drop
+    # specks, but a real second body means the parts did not touch.
+    volumes = np.array([b.volume() for b in bodies])
+    main = int(np.argmax(volumes))
+    if np.sum(np.delete(volumes, main)) > MAX_SPECK_FRACTION * volumes[main]:
+      raise ShapeError(f"union has {len(bodies)} disconnected bodies")
+    union = bodies[main]
   mesh = union.to_mesh()
   verts = np.asarray(mesh.vert_properties[:, :3], np.float64)
   faces = np.asarray(mesh.tri_verts, np.int64)

@@ -119,8 +119,9 @@ def _face_adjacency_components(mesh: trimesh.Trimesh, faces: np.ndarray):
   return [faces[labels == k] for k in range(n)]
 
 
-def _circle_fit(q: np.ndarray, iters: int = 4) -> tuple[np.ndarray, float]:
-  """Trimmed algebraic (Kasa) circle fit of 2D points: (centre (2,), radius).
+def _circle_fit(q: np.ndarray, iters: int = 4) -> tuple[np.ndarray, float, float]:
+  """Trimmed algebraic (Kasa) circle fit of 2D points: (centre (2,), radius,
+  fraction of the points within 20 % of the radius).
 
   Points far off the current circle (a handle beside a body) are dropped and the
   fit repeated, so the centre follows the majority, round part.
@@ -138,7 +139,9 @@ def _circle_fit(q: np.ndarray, iters: int = 4) -> tuple[np.ndarray, float]:
     if new_keep.sum() < 8:
       break
     keep = new_keep
-  return centre, radius
+  r = np.linalg.norm(q - centre, axis=1)
+  inliers = float(np.mean(np.abs(r - radius) < 0.2 * max(radius, 1e-9)))
+  return centre, radius, inliers
 
 
 def _protrusions(mesh, points, normals, centroids, areas, cfg):
@@ -159,12 +162,13 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
   bin_pts = np.clip(np.digitize(z, bins) - 1, 0, n - 1)
   centres = np.zeros((n, 2))
   med_r = np.zeros(n)
+  round_s = np.zeros(n)  # how well a circle explains the slice (1 = a ring)
   flat = []
   side = np.abs(normals[:, 2]) < 0.7  # side walls: flat caps would bias radii
   for s in range(n):
     sel = (bin_pts == s) & side
     if sel.sum() >= 12:
-      centres[s], _ = _circle_fit(points[sel, :2])
+      centres[s], _, round_s[s] = _circle_fit(points[sel, :2])
       med_r[s] = np.median(np.linalg.norm(points[sel, :2] - centres[s], axis=1))
       ext = np.sort(_extents(points[sel, :2]))
       flat.append(ext[0] / max(ext[1], 1e-9))
@@ -174,7 +178,9 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
   bin_face = np.clip(np.digitize(centroids[:, 2], bins) - 1, 0, n - 1)
   d = centroids[:, :2] - centres[bin_face]
   r_face = np.linalg.norm(d, axis=1)
-  is_body = (med_r > 0.6 * body_r) & (med_r < 1.6 * body_r)
+  # Body slices: round (a mug's ring with its handle still fits a circle well; a
+  # knife's blade does not) and of about the body's radius.
+  is_body = (med_r > 0.6 * body_r) & (med_r < 1.6 * body_r) & (round_s > 0.6)
   body_centre = np.median(centres[is_body], 0) if is_body.any() else np.zeros(2)
   # Slices beyond the body (a pan handle rising past the rim) count entirely
   # when they sit off the body's axis; on-axis ones (a hammer's head) do not.

@@ -21,7 +21,8 @@ SCALES = (0.06, 0.08, 0.10, 0.12, 0.15)
 
 
 def region_map(mesh: trimesh.Trimesh, n_points: int, rng: np.random.Generator,
-               radius: float | None = None, n_candidates: int = 6000) -> dict:
+               radius: float | None = None, n_candidates: int = 6000,
+               face_mask: np.ndarray | None = None) -> dict:
   """One contact-map row sampled from a mesh (see the module docstring).
 
   Args:
@@ -30,6 +31,8 @@ def region_map(mesh: trimesh.Trimesh, n_points: int, rng: np.random.Generator,
     rng: random generator.
     radius: patch radius (m); default 0.35 x the mesh's largest extent.
     n_candidates: surface samples drawn before selecting the patch.
+    face_mask: (F,) bool, restrict the patch to these faces (a semantic part);
+      then the normal test is dropped (a part such as a handle wraps around).
 
   Returns:
     dict with points (N, 3), normals (N, 3), scores (N,), valid (N,) bool.
@@ -38,9 +41,15 @@ def region_map(mesh: trimesh.Trimesh, n_points: int, rng: np.random.Generator,
                                             seed=int(rng.integers(1 << 31)))
   nrm = mesh.face_normals[face]
   radius = radius or 0.35 * float(np.max(mesh.extents))
-  seed_i = int(rng.integers(len(pts)))
+  on_part = np.ones(len(pts), bool) if face_mask is None else face_mask[face]
+  if not on_part.any():
+    on_part[:] = True
+  seed_i = int(rng.choice(np.flatnonzero(on_part)))
   dist = np.linalg.norm(pts - pts[seed_i], axis=1)
-  keep = (dist < radius) & (nrm @ nrm[seed_i] > np.cos(np.deg2rad(75)))
+  if face_mask is None:
+    keep = (dist < radius) & (nrm @ nrm[seed_i] > np.cos(np.deg2rad(75)))
+  else:
+    keep = (dist < radius) & on_part
   idx = np.flatnonzero(keep)
   rng.shuffle(idx)
   idx = idx[:n_points]

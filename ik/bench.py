@@ -1,0 +1,253 @@
+"""IK benchmark: the paper's pseudo-pose table (time, Cov.@2/5mm at 1/3/12/50
+iterations, Shadow and Allegro), batched throughput, and mink on the same targets.
+
+    python -m second_grasp_jax.ik.bench            # 100 objects
+    python -m second_grasp_jax.ik.bench --quick    # 20 objects, smaller batches
+
+Objects come from `second_grasp_jax.objects.make_dataset` (procedural, part
+labelled; collision "hull" to keep it fast), one contact map per object sampled
+from one labelled part (`regions.region_map` with a face mask: a stand-in for
+SGCR maps). `--maps DIR` uses an existing contact_maps.npz instead (with
+`--objects DIR` for its meshes). Writes docs/results/ik.json and
+docs/benchmarks/ik.md; prints the figures.
+
+s_per_pose is the wall time of one batched call over all rows divided by the rows
+(after compilation), on the default JAX device; poses/s figures use a large batch
+of replicated rows. The paper's times are for one pose at a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import platform
+import tempfile
+import time
+
+import numpy as np
+
+ITERATIONS = (1, 3, 12, 50)
+HANDS = ("shadow", "allegro")
+N_POINTS = 512
+
+
+def _cpu_model() -> str:
+  try:
+    for line in open("/proc/cpuinfo"):
+      if line.startswith("model name"):
+        return line.split(":", 1)[1].strip()
+  except OSError:
+    pass
+  return platform.processor() or "unknown"
+
+
+def _objects(n: int, seed: int, work: pathlib.Path):
+  """(names, meshes, face masks or None, source) for n objects."""
+  from second_grasp_jax.ik import regions
+  try:
+    from second_grasp_jax import objects
+    from second_grasp_jax.objects import categories
+    per = max(1, -(-n // len(categories.CATEGORIES)))
+    man = objects.make_dataset(work / "objects", per, seed,
+                               config_overrides={"collision.method": "hull"})
+    recs = objects.load_manifest(man.parent).objects[:n]
+    rng = np.random.default_rng(seed)
+    names, meshes, masks = [], [], []
+    for r in recs:
+      mesh = r.load_mesh()
+      fp = r.face_part()
+      parts = np.unique(fp[fp >= 0])
+      part = int(rng.choice(parts)) if len(parts) else -1
+      names.append(f"{r.id}:{r.part_names[part] if part >= 0 else 'all'}")
+      meshes.append(mesh)
+      masks.append(fp == part if part >= 0 else None)
+    return names, meshes, masks, "objects.make_dataset (procedural, part-labelled)"
+  except ImportError:
+    objs = regions.procedural_meshes(n, seed)
+    return ([k for k, _ in objs], [m for _, m in objs], [None] * n,
+            "ik.regions.procedural_meshes (objects stage unavailable)")
+
+
+def _maps(meshes, masks, seed: int):
+  from second_grasp_jax.ik import regions
+  rng = np.random.default_rng(seed + 1)
+  rows = [regions.region_map(m, N_POINTS, rng, face_mask=fm)
+          for m, fm in zip(meshes, masks)]
+  return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+
+
+def _timed(fn, *args, repeats: int = 3):
+  out = fn(*args)
+  out["h"].block_until_ready()          # compile + first run
+  best = np.inf
+  for _ in range(repeats):
+    t = time.perf_counter()
+    out = fn(*args)
+    out["h"].block_until_ready()
+    best = min(best, time.perf_counter() - t)
+  return out, best
+
+
+def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
+        mink_rows: int = 30, throughput_batch: int | None = None,
+        n_surface: int = 1024, out_json="docs/results/ik.json",
+        out_md="docs/benchmarks/ik.md") -> dict:
+  import jax
+  from second_grasp_jax.ik import kinematics, metrics, mink_peer, solver
+  with tempfile.TemporaryDirectory() as tmp:
+    names, meshes, masks, source = _objects(n_objects, seed, pathlib.Path(tmp))
+  maps = _maps(meshes, masks, seed)
+  P, N, V = maps["points"], maps["normals"], maps["valid"]
+  m = len(meshes)
+  dev = jax.devices()[0]
+  on_gpu = dev.platform == "gpu"
+  results = {"objects": m, "object_source": source,
+             "maps": "region sampler on one labelled part per object "
+                     f"(ik.regions.region_map, N = {N_POINTS})",
+             "device": f"{dev.platform}: {dev.device_kind}", "cpu": _cpu_model(),
+             "jax": jax.__version__}
+  print(f"{m} objects from {source}; device {results['device']}; CPU {results['cpu']}")
+
+  variants = {str(it): solver.SolverParams(iterations=it) for it in ITERATIONS}
+  variants["12+contact"] = solver.SolverParams(iterations=12, contact_weight=0.3,
+                                               contact_points=32)
+  ours_12 = {}
+  for hand in HANDS:
+    results[hand] = {}
+    for key, params in variants.items():
+      kin = kinematics.load_kinematics(hand, n_contact=params.contact_points)
+      fn = solver.batched_solver(kin, params)
+      out, t = _timed(fn, P, N, V, repeats=1 if quick else 3)
+      cov = metrics.coverage_batch(hand, meshes, np.asarray(out["h"]), n_surface)
+      res = np.asarray(out["residual"])
+      row = {"s_per_pose": t / m, "cov2": cov["cov2"], "cov5": cov["cov5"],
+             "inside": cov["inside"], "residual_mm": float(1000 * res.mean()),
+             "residual_mm_median": float(1000 * np.median(res))}
+      results[hand][key] = row
+      if key == "12":
+        ours_12[hand] = out
+      print(f"{hand:8s} iter {key:10s} {t / m * 1e3:8.3f} ms/pose  "
+            f"Cov@2mm {cov['cov2']:5.2f}%  Cov@5mm {cov['cov5']:5.2f}%  "
+            f"inside {cov['inside']:5.2f}%  residual {row['residual_mm']:.3f} mm",
+            flush=True)
+
+  # Throughput at 12 iterations, Shadow Hand, large batch of replicated rows.
+  kin = kinematics.load_kinematics("shadow")
+  fn = solver.batched_solver(kin, solver.SolverParams(iterations=12))
+  def throughput(batch):
+    reps = -(-batch // m)
+    bp, bn, bv = (np.concatenate([a] * reps)[:batch] for a in (P, N, V))
+    _, t = _timed(fn, bp, bn, bv, repeats=2)
+    return batch / t
+  cpu_batch = 1024 if quick else 4096
+  if on_gpu:
+    gb = throughput_batch or 65536
+    results["gpu_poses_per_s_12"] = throughput(gb)
+    results["gpu_batch"] = gb
+    results["gpu_device"] = dev.device_kind
+    print(f"GPU {dev.device_kind}: {results['gpu_poses_per_s_12']:.0f} poses/s "
+          f"(batch {gb}, 12 iterations, shadow)")
+    with jax.default_device(jax.devices("cpu")[0]):
+      fn = solver.batched_solver.__wrapped__(kin, solver.SolverParams(iterations=12))
+      results["cpu_poses_per_s_12"] = throughput(cpu_batch)
+  else:
+    results["gpu_poses_per_s_12"] = None
+    results["gpu_device"] = "none (no GPU visible to jax)"
+    results["cpu_poses_per_s_12"] = throughput(throughput_batch or cpu_batch)
+  results["cpu_batch"] = cpu_batch
+  print(f"CPU: {results['cpu_poses_per_s_12']:.0f} poses/s (12 iterations, shadow)")
+
+  # mink on the same targets (same masks and h0), CPU, one pose at a time.
+  k = min(mink_rows, m)
+  out = ours_12["shadow"]
+  kin = kinematics.load_kinematics("shadow")
+  _, mres, mdt = mink_peer.solve_rows(
+      kin.model, kin.spec.fingertip_sites, np.asarray(out["h0"])[:k], P[:k],
+      np.asarray(out["masks"])[:k], iterations=12, damping=0.02)
+  ours_res = np.asarray(out["residual"])[:k]
+  results["mink"] = {"s_per_pose": mdt, "residual_mm": float(1000 * mres.mean()),
+                     "residual_mm_median": float(1000 * np.median(mres)),
+                     "rows": k, "iterations": 12, "solver": "daqp",
+                     "version": "mink 1.3.0"}
+  results["ours_residual_mm"] = float(1000 * ours_res.mean())
+  results["ours_residual_mm_median"] = float(1000 * np.median(ours_res))
+  results["cpu_speedup_vs_mink"] = results["cpu_poses_per_s_12"] * mdt
+  print(f"mink: {mdt * 1e3:.1f} ms/pose, residual {1000 * mres.mean():.3f} mm "
+        f"(median {1000 * np.median(mres):.3f}); ours on the same rows "
+        f"{results['ours_residual_mm']:.3f} mm (median "
+        f"{results['ours_residual_mm_median']:.3f}); CPU throughput ratio "
+        f"{results['cpu_speedup_vs_mink']:.0f}x")
+  _write(results, out_json, out_md)
+  return results
+
+
+def _write(results: dict, out_json, out_md) -> None:
+  from second_grasp_jax import io
+  io.write_json(out_json, results)
+  lines = [
+      "# IK pseudo poses (stage 4)",
+      "",
+      f"Produced by `python -m second_grasp_jax.ik.bench` on {results['device']} "
+      f"(CPU: {results['cpu']}, jax {results['jax']}); {results['objects']} objects "
+      f"from {results['object_source']}; maps: {results['maps']}.",
+      "Times are batched (one call over all rows / rows). Paper (Shadow, "
+      "DexGraspNet, one pose at a time): 12 iterations 0.187 s/pose, Cov.@2mm "
+      "3.78 %, Cov.@5mm 15.11 %.",
+      "",
+      "| hand | iterations | s/pose | Cov.@2mm (%) | Cov.@5mm (%) | inside >5mm (%) "
+      "| residual (mm, mean / median) |",
+      "|---|---|---|---|---|---|---|",
+  ]
+  for hand in HANDS:
+    for key, r in results[hand].items():
+      lines.append(f"| {hand} | {key} | {r['s_per_pose']:.2e} | {r['cov2']:.2f} | "
+                   f"{r['cov5']:.2f} | {r['inside']:.2f} | {r['residual_mm']:.3f} / "
+                   f"{r['residual_mm_median']:.3f} |")
+  mk = results["mink"]
+  gpu = results["gpu_poses_per_s_12"]
+  lines += [
+      "",
+      "`12+contact`: 12 iterations with the optional inner-surface contact term "
+      "(contact_weight 0.3, 32 samples); not the paper's objective.",
+      "",
+      "| throughput, 12 iterations, Shadow | poses/s |",
+      "|---|---|",
+      f"| GPU ({results['gpu_device']}) | "
+      f"{'%.0f' % gpu if gpu else 'not measured here'} |",
+      f"| CPU ({results['cpu']}, batch {results['cpu_batch']}) | "
+      f"{results['cpu_poses_per_s_12']:.0f} |",
+      "",
+      f"mink 1.3.0 (daqp, same targets, masks and h0, 12 iterations, "
+      f"{mk['rows']} rows, CPU, serial): {mk['s_per_pose'] * 1e3:.1f} ms/pose, "
+      f"residual {mk['residual_mm']:.3f} mm mean / {mk['residual_mm_median']:.3f} "
+      f"median; ours on the same rows {results['ours_residual_mm']:.3f} / "
+      f"{results['ours_residual_mm_median']:.3f} mm; CPU throughput ratio "
+      f"{results['cpu_speedup_vs_mink']:.0f}x.",
+      "",
+  ]
+  from second_grasp_jax import io as io_lib
+  io_lib.write_text(out_md, "\n".join(lines))
+
+
+def main(argv=None) -> int:
+  p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+  p.add_argument("--quick", action="store_true",
+                 help="20 objects, 10 mink rows, CPU batch 1024")
+  p.add_argument("--objects", type=int, default=None, help="number of objects")
+  p.add_argument("--mink-rows", type=int, default=None)
+  p.add_argument("--batch", type=int, default=None,
+                 help="throughput batch (default 4096 CPU, 65536 GPU)")
+  p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--json", default="docs/results/ik.json")
+  p.add_argument("--md", default="docs/benchmarks/ik.md")
+  a = p.parse_args(argv)
+  n = a.objects or (20 if a.quick else 100)
+  run(n_objects=n, quick=a.quick, seed=a.seed,
+      mink_rows=a.mink_rows or (10 if a.quick else 30), throughput_batch=a.batch,
+      out_json=a.json, out_md=a.md)
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

@@ -1,0 +1,226 @@
+"""IK: kinematics vs MuJoCo C, Jacobians vs finite differences, DLS convergence,
+zero step at a solution, joint limits, finger assignment, fallbacks, pipeline."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from second_grasp_jax import io
+from second_grasp_jax.ik import assign, init, kinematics, mink_peer, pipeline, solver
+
+
+@pytest.fixture(scope="module", params=["shadow", "allegro"])
+def kin_fn(request):
+  kin = kinematics.load_kinematics(request.param)
+  return kin, jax.jit(lambda h: kinematics.points_and_jacobian(kin, h))
+
+
+def _random_q(kin, rng):
+  lo, hi = np.maximum(kin.lower, -1.0), np.minimum(kin.upper, 1.0)
+  return rng.uniform(lo, hi)
+
+
+def _c_points(kin, q):
+  m = kin.model
+  d = mujoco.MjData(m)
+  d.qpos[:] = q
+  mujoco.mj_kinematics(m, d)
+  xmat = d.xmat.reshape(-1, 3, 3)[kin.point_body]
+  return d.xpos[kin.point_body] + np.einsum("pij,pj->pi", xmat, kin.point_local), d
+
+
+def test_fingertips_match_mj_kinematics(kin_fn):
+  kin, fn = kin_fn
+  rng = np.random.default_rng(0)
+  for _ in range(4):
+    q = _random_q(kin, rng)
+    p, _ = fn(jnp.asarray(q, jnp.float32))
+    ref, d = _c_points(kin, q)
+    tips = d.site_xpos[[kin.model.site(s).id for s in kin.spec.fingertip_sites]]
+    np.testing.assert_allclose(np.asarray(p[kin.tip_slice]), tips, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(p), ref, atol=1e-5)
+
+
+def test_jacobian_matches_finite_differences(kin_fn):
+  kin, fn = kin_fn
+  rng = np.random.default_rng(1)
+  q = _random_q(kin, rng)
+  _, jac = fn(jnp.asarray(q, jnp.float32))
+  eps = 1e-6
+  fd = np.zeros((jac.shape[0], 3, kin.nq))
+  for j in range(kin.nq):
+    dq = np.zeros(kin.nq)
+    dq[j] = eps
+    fd[:, :, j] = (_c_points(kin, q + dq)[0] - _c_points(kin, q - dq)[0]) / (2 * eps)
+  np.testing.assert_allclose(np.asarray(jac), fd, atol=2e-5)
+
+
+def test_euler_roundtrip():
+  rng = np.random.default_rng(2)
+  for _ in range(5):
+    ang = rng.uniform(-3, 3, 3) * np.array([1, 0.5, 1])
+    r = init.matrix_from_euler_xyz(jnp.asarray(ang))
+    np.testing.assert_allclose(init.matrix_from_euler_xyz(
+        init.euler_xyz_from_matrix(r)), r, atol=1e-5)
+
+
+# --- solver on a reachable target (Allegro: the smaller hand) -------------------
+
+@pytest.fixture(scope="module")
+def allegro_problem():
+  kin = kinematics.load_kinematics("allegro")
+  rng = np.random.default_rng(3)
+  h_star = np.asarray(kin.spec.default_qpos, np.float64).copy()
+  h_star[6:] += rng.uniform(0.1, 0.4, kin.nq - 6)
+  h_star = np.clip(h_star, kin.lower + 0.05, kin.upper - 0.05)
+  tips = _c_points(kin, h_star)[0][kin.tip_slice]
+  f = kin.n_fingers
+  n = 8
+  pts = np.zeros((n, 3), np.float32)
+  pts[:f] = tips
+  valid = np.zeros(n, bool)
+  valid[:f] = True
+  masks = np.zeros((f, n), bool)
+  masks[np.arange(f), np.arange(f)] = True
+  params = solver.SolverParams(iterations=50)
+  solve = jax.jit(lambda h0, p, m: solver.solve(kin, h0, p, jnp.zeros_like(p),
+                                                jnp.asarray(valid), m, params))
+  step = jax.jit(lambda h, p, m: solver.dls_step(kin, h, p, jnp.zeros_like(p),
+                                                 jnp.asarray(valid), m, params)[0])
+  return kin, h_star.astype(np.float32), pts, masks, solve, step
+
+
+def test_reachable_target_converges_monotonically(allegro_problem):
+  kin, h_star, pts, masks, solve, _ = allegro_problem
+  rng = np.random.default_rng(4)
+  h0 = h_star.copy()
+  h0[:3] += rng.uniform(-0.01, 0.01, 3)
+  h0[3:6] += rng.uniform(-0.05, 0.05, 3)
+  h0[6:] += rng.uniform(-0.15, 0.15, kin.nq - 6)
+  h0 = np.clip(h0, kin.lower, kin.upper)
+  out = solve(h0, pts, masks)
+  hist = np.asarray(out["residual_history"])
+  assert hist[0] > 5e-3  # the start is really off target
+  assert np.all(np.diff(hist) <= 1e-6), hist
+  assert hist[-1] < 1e-3
+
+
+def test_satisfied_target_gives_zero_step(allegro_problem):
+  kin, h_star, pts, masks, _, step = allegro_problem
+  h1 = np.asarray(step(h_star, pts, masks))
+  np.testing.assert_allclose(h1, h_star, atol=2e-5)
+
+
+def test_limits_never_violated(allegro_problem):
+  kin, _, pts, masks, solve, _ = allegro_problem
+  rng = np.random.default_rng(5)
+  far = pts + rng.normal(0, 0.3, pts.shape).astype(np.float32)  # unreachable
+  h0 = rng.uniform(kin.lower, kin.upper).astype(np.float32)
+  out = solve(h0, far, masks)
+  h = np.asarray(out["h"])
+  assert np.all(np.isfinite(h))
+  assert np.all(h >= kin.lower) and np.all(h <= kin.upper)
+
+
+def test_mink_peer_reaches_the_same_target(allegro_problem):
+  kin, h_star, pts, masks, _, _ = allegro_problem
+  h0 = h_star.copy()
+  h0[6:] = np.clip(h0[6:] - 0.1, kin.lower[6:], kin.upper[6:])
+  _, res = mink_peer.solve_row(kin.model, kin.spec.fingertip_sites, h0, pts, masks,
+                               iterations=30)
+  assert res < 1e-3
+
+
+# --- finger assignment -----------------------------------------------------------
+
+def test_assignment_splits_thumb_and_orders_fingers():
+  rng = np.random.default_rng(6)
+  # A 6 cm x 3 cm patch on the plane z = 0.05 (outward normal +z).
+  n = 400
+  pts = np.stack([rng.uniform(-0.03, 0.03, n), rng.uniform(-0.015, 0.015, n),
+                  np.full(n, 0.05)], 1).astype(np.float32)
+  nrm = np.tile([0.0, 0.0, 1.0], (n, 1)).astype(np.float32)
+  valid = np.ones(n, bool)
+  valid[-50:] = False
+  a = assign.assign_fingers(pts, nrm, valid, n_fingers=5, thumb_index=0)
+  masks = np.asarray(a.masks)
+  frame = np.asarray(a.frame)
+  assert int(a.status) == assign.OK
+  np.testing.assert_allclose(frame[:, 2], [0, 0, -1], atol=1e-5)  # palm faces in
+  assert abs(frame[0, 1]) > 0.99   # knuckle line along the principal axis (x)
+  assert not masks[:, ~valid].any()
+  local = (pts - np.asarray(a.centroid)) @ frame
+  assert np.all(local[masks[0], 0] < 0) and np.all(local[masks[1], 0] >= 0)
+  centres = [local[masks[f], 1].mean() for f in range(1, 5)]
+  assert np.all(np.diff(centres) > 0)
+  assert masks[1:].sum() + masks[0].sum() == valid.sum()
+
+
+# --- pipeline + fallbacks (one compiled batched solver) ---------------------------
+
+@pytest.fixture(scope="module")
+def pipeline_run(tmp_path_factory):
+  root = tmp_path_factory.mktemp("ikrun")
+  maps_dir = root / "contact"
+  rng = np.random.default_rng(7)
+  m, n = 5, 16
+  pts = np.zeros((m, n, 3), np.float32)
+  nrm = np.zeros((m, n, 3), np.float32)
+  nrm[..., 2] = 1.0
+  valid = np.zeros((m, n), bool)
+  pts[0] = rng.uniform(-0.03, 0.03, (n, 3)) * [1, 1, 0.1] + [0, 0, 0.05]
+  valid[0] = True                                   # ok
+  valid[1] = False                                  # empty
+  pts[2, :4] = [0.0, 0.0, 0.05]                     # single point (4 copies)
+  valid[2, :4] = True
+  pts[3, :, 0] = np.linspace(-0.03, 0.03, n)        # collinear
+  pts[3, :, 2] = 0.05
+  valid[3] = True
+  pts[4] = pts[0]
+  valid[4] = True
+  pts[4, 3] = np.nan                                # a NaN point is dropped
+  io.write_npz(maps_dir / "contact_maps.npz", points=pts, normals=nrm,
+               valid=valid, object_index=np.arange(m, dtype=np.int32),
+               intent_index=np.zeros(m, np.int32))
+  cfg = pipeline.default_config()
+  cfg.iterations = 3
+  cfg.batch_size = 5
+  out = pipeline.run_ik(maps_dir, "allegro", cfg=cfg)
+  return out, maps_dir, cfg
+
+
+def test_pipeline_outputs_and_fallbacks(pipeline_run):
+  out, maps_dir, _ = pipeline_run
+  assert out == maps_dir.parent / "ik" / "allegro" / "pseudo_poses.npz"
+  z = io.read_npz(out)
+  kin = kinematics.load_kinematics("allegro")
+  m = 5
+  assert z["h"].shape == (m, kin.nq) and z["theta"].shape == (m, kin.nq - 6)
+  assert z["wrist_pos"].shape == (m, 3) and z["wrist_rot"].shape == (m, 3)
+  assert z["fingertip_targets"].shape == (m, kin.n_fingers, 3)
+  for k, v in z.items():
+    assert np.all(np.isfinite(v)), k
+  np.testing.assert_array_equal(
+      z["status"], [assign.OK, assign.EMPTY, assign.SINGLE, assign.COLLINEAR,
+                    assign.OK])
+  np.testing.assert_allclose(z["h"][1], z["h0"][1])   # empty map: no step
+  assert np.all(z["h"] >= kin.lower) and np.all(z["h"] <= kin.upper)
+  assert z["residual"][1] == 0.0
+  man = io.read_json(out.parent / "manifest.json")
+  assert man["status_counts"]["empty"] == 1
+  assert [r["row"] for r in man["fallback_rows"]] == [1, 2, 3]
+
+
+def test_pipeline_resumes_and_cli(pipeline_run, capsys):
+  out, maps_dir, cfg = pipeline_run
+  mtime = out.stat().st_mtime_ns
+  assert pipeline.run_ik(maps_dir, "allegro", cfg=cfg) == out
+  assert out.stat().st_mtime_ns == mtime              # finished output kept
+  from second_grasp_jax import cli
+  rc = cli.main(["ik", "--maps", str(maps_dir), "--hand", "allegro",
+                 "--set", "iterations=3", "--set", "batch_size=5"])
+  assert rc == 0 and "pseudo poses" in capsys.readouterr().out
+  assert cli.main(["ik", "--maps", str(maps_dir / "nope"), "--hand", "allegro"]) == 2
+  assert cli.main(["ik", "--maps", str(maps_dir), "--hand", "robonaut"]) == 2

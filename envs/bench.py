@@ -132,7 +132,9 @@ def _markdown(report: dict) -> str:
       "# Environment throughput (MJX lift env)", "",
       f"Command: `{report['command']}`  ",
       f"Machine: {report['machine']}; jax devices {report['devices']}; "
-      f"impl={report['impl']}; measured {report['date']}.", "",
+      f"impl={report['impl']}; measured {report['date']}; 1-minute load average "
+      f"at the end {report['load_average_1min']} (other jobs share a CPU machine).",
+      "",
       f"Control at {1 / report['ctrl_dt']:.0f} Hz, {report['substeps']} substeps "
       f"of {report['sim_dt'] * 1000:.2f} ms; full reward, Brax episode + "
       "auto-reset wrappers; random actions; synthetic objects "
@@ -188,6 +190,7 @@ def main(argv=None) -> int:
       "cpu": f"{_cpu_model()} ({os.cpu_count()} cores)",
       "machine": gpu or f"{_cpu_model()} ({os.cpu_count()} cores, CPU only)",
       "devices": lift_report["devices"],
+      "load_average_1min": round(os.getloadavg()[0], 2),
       "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
       "command": "python -m second_grasp_jax.envs.bench " + " ".join(
           sys.argv[1:] if argv is None else argv),

@@ -287,6 +287,20 @@ class LiftEnv:
     return jax.tree_util.tree_map(lambda x: x.shape, abstract.obs)
 
   @property
+  def obs_layout(self) -> dict[str, tuple[tuple[str, int, int], ...]]:
+    """Per observation key, (name, start, end) slices of its vector."""
+    if not hasattr(self, "_layout"):
+      jax.eval_shape(self.reset, jax.random.PRNGKey(0))
+    out = {}
+    for key, parts in self._layout.items():
+      start, rows = 0, []
+      for name, n in parts:
+        rows.append((name, start, start + n))
+        start += n
+      out[key] = tuple(rows)
+    return out
+
+  @property
   def backend(self) -> str:
     return "mjx"
 
@@ -413,12 +427,14 @@ class LiftEnv:
         "success_latched": jnp.zeros(()),
         "sad": jnp.zeros(()),
         "sad_at_success": jnp.full((), -1.0, jnp.float32),  # -1: none yet
+        "goal_dist": jnp.zeros(()),
         "theta": qpos[idx.finger_qpos],
         "theta_at_success": jnp.zeros(n_fingers),
         "last_action": jnp.zeros(self.action_size),
         "nan_resets": jnp.zeros(()),
     }
     quantities = self._quantities(data, info)
+    info["goal_dist"] = quantities["goal_dist"]
     obs = self._observe(data, info, quantities)
     metrics = {f"reward/{k}": jnp.zeros(()) for k in REWARD_TERMS}
     metrics.update({
@@ -427,6 +443,7 @@ class LiftEnv:
         "contact/b": jnp.zeros(()), "contact/sad": jnp.zeros(()),
         "success": jnp.zeros(()), "success_latched": jnp.zeros(()),
         "object_height": jnp.zeros(()), "nan_resets": jnp.zeros(()),
+        "goal_dist": jnp.zeros(()),
     })
     return State(data, obs, jnp.zeros(()), jnp.zeros(()), metrics, info)
 
@@ -459,6 +476,7 @@ class LiftEnv:
     info.update(
         t=info["t"] + 1.0, hold_steps=hold, success=success,
         success_latched=latched, sad=extras["sad"], theta=theta,
+        goal_dist=q["goal_dist"],
         sad_at_success=jnp.where(first_success, extras["sad"],
                                  info["sad_at_success"]),
         theta_at_success=jnp.where(first_success, theta,
@@ -482,6 +500,7 @@ class LiftEnv:
         "success": success, "success_latched": latched,
         "object_height": q["object_pos"][2] - 2 * scene_lib.TABLE_HALF[2],
         "nan_resets": bad.astype(jnp.float32),
+        "goal_dist": q["goal_dist"],
     })
     metrics = {k: jnp.where(bad, 0.0, jnp.nan_to_num(v)) if k != "nan_resets"
                else v for k, v in metrics.items()}
@@ -560,41 +579,49 @@ class LiftEnv:
     ctrl_half = jnp.maximum(0.5 * (self._ctrl_hi - self._ctrl_lo), 1e-6)
     ctrl_norm = ((data.ctrl - ctrl_mid) / ctrl_half)[self._action_to_ctrl]
     table_top = 2 * scene_lib.TABLE_HALF[2]
-    actor = jnp.concatenate([
-        data.qpos[idx.finger_qpos],                    # d_theta
-        data.qpos[idx.wrist_qpos],                     # 6
-        (q["tips"] - obj).ravel(),                     # 3F
-        q["wrist_pos"] - obj, _rot6d(q["wrist_quat"]),  # 3 + 6
-        q["palm"] - obj,                               # 3
-        obj - jnp.array([0.0, 0.0, table_top]),        # 3
-        _rot6d(q["object_quat"]),                      # 6
-        q["object_linvel"], q["object_angvel"],        # 3 + 3
-        info["goal"] - obj,                            # 3
-        b.geo[row],                                    # P * 10
-        b.region[row],                                 # 9
-        ctrl_norm,                                     # 6 + d_theta
-        info["last_action"],                           # 6 + d_theta
-        (info["t"] / cfg.episode_length)[None],        # 1
-    ])
+    actor_parts = [
+        ("finger_qpos", data.qpos[idx.finger_qpos]),
+        ("wrist_qpos", data.qpos[idx.wrist_qpos]),
+        ("fingertips_rel_object", (q["tips"] - obj).ravel()),
+        ("wrist_rel_object", q["wrist_pos"] - obj),
+        ("wrist_rot6d", _rot6d(q["wrist_quat"])),
+        ("palm_rel_object", q["palm"] - obj),
+        ("object_pos", obj - jnp.array([0.0, 0.0, table_top])),
+        ("object_rot6d", _rot6d(q["object_quat"])),
+        ("object_linvel", q["object_linvel"]),
+        ("object_angvel", q["object_angvel"]),
+        ("goal_rel_object", info["goal"] - obj),
+        ("x_geo", b.geo[row]),
+        ("contact_region", b.region[row]),
+        ("ctrl_targets", ctrl_norm),
+        ("last_action", info["last_action"]),
+        ("progress", (info["t"] / cfg.episode_length)[None]),
+    ]
     targets_world = obj + rewards.quat_rotate(q["object_quat"][None],
                                               b.fingertip_targets[row])
     rc = cfg.reward
     dw, dphi, dtheta = rewards.track_errors(q["wrist_pos"], q["wrist_quat"],
                                             q["theta"], q["ref_pos"],
                                             q["ref_quat"], q["ref_theta"])
-    critic = jnp.concatenate([
-        actor,
-        b.pseudo_h[row],                               # 6 + d_theta
-        q["ref_pos"] - q["wrist_pos"],                 # 3
-        jnp.stack([dw, dphi, dtheta]),                 # 3
-        jnp.minimum(q["region_dist"], 1.0),            # F
-        jnp.clip(q["surface_dist"], -1.0, 1.0),        # F
-        (q["surface_dist"] < rc.touch_threshold).astype(jnp.float32),  # F
-        (targets_world - q["tips"]).ravel(),           # 3F
-        b.mass[row][None],                             # 1
-        data.qvel[idx.hand_dof] * 0.1,                 # 6 + d_theta
-        info["success"][None], info["hold_steps"][None] / cfg.success.hold_steps,
-    ])
+    critic_parts = actor_parts + [
+        ("pseudo_pose", b.pseudo_h[row]),
+        ("ref_wrist_rel_wrist", q["ref_pos"] - q["wrist_pos"]),
+        ("track_errors", jnp.stack([dw, dphi, dtheta])),
+        ("fingertip_region_dist", jnp.minimum(q["region_dist"], 1.0)),
+        ("fingertip_surface_dist", jnp.clip(q["surface_dist"], -1.0, 1.0)),
+        ("fingertip_touch", (q["surface_dist"] < rc.touch_threshold).astype(
+            jnp.float32)),
+        ("ik_targets_rel_fingertips", (targets_world - q["tips"]).ravel()),
+        ("object_mass", b.mass[row][None]),
+        ("hand_qvel", data.qvel[idx.hand_dof] * 0.1),
+        ("success", info["success"][None]),
+        ("hold_fraction", info["hold_steps"][None] / cfg.success.hold_steps),
+    ]
+    self._layout = {k: tuple((n, int(v.shape[-1])) for n, v in parts)
+                    for k, parts in (("state", actor_parts),
+                                     ("privileged_state", critic_parts))}
+    actor = jnp.concatenate([v for _, v in actor_parts])
+    critic = jnp.concatenate([v for _, v in critic_parts])
     return {"state": actor, "privileged_state": critic}
 
   def _is_bad(self, data, q) -> jax.Array:
@@ -629,5 +656,6 @@ class LiftEnv:
     info["sad_at_success"] = sel(jnp.full((), -1.0, jnp.float32),
                                  info["sad_at_success"])
     info["sad"] = sel(jnp.zeros(()), jnp.nan_to_num(info["sad"]))
+    info["goal_dist"] = sel(jnp.zeros(()), jnp.nan_to_num(info["goal_dist"]))
     info["theta"] = sel(info["qpos0"][idx.finger_qpos], jnp.nan_to_num(info["theta"]))
     return data, info

@@ -34,7 +34,8 @@ def _hardware() -> dict:
   except OSError:
     pass
   import os
-  hw = dict(cpu=cpu, cpu_count=os.cpu_count(), python=platform.python_version())
+  hw = dict(cpu=cpu, cpu_count=os.cpu_count(), python=platform.python_version(),
+            load_average_1m_at_start=round(os.getloadavg()[0], 2))
   try:
     import jax
     hw["jax_devices"] = [f"{d.platform}:{getattr(d, 'device_kind', '')}" for d in jax.devices()]
@@ -167,8 +168,10 @@ def _markdown(res: dict) -> str:
       + ", ".join(f"{k} {v}" for k, v in c["per_category_mean_s"].items()) + ".",
       "",
       f"CoACD settings: {json.dumps(c['settings'])}. Estimated time for 1,000 objects with "
-      f"CoACD on one core: {round(c['seconds_per_object_mean'] * 1000 / 60, 1)} min "
-      "(results are cached by mesh hash, so re-runs skip it).",
+      f"CoACD on one core: {round(c['seconds_per_object_mean'] * 1000 / 60, 1)} min at the "
+      f"measured wall clock, {round(c['cpu_seconds_per_object_mean'] * 1000 / 60, 1)} min "
+      "of CPU time (an idle core); `--workers` divides it by the cores used. Results are "
+      "cached by mesh hash, so re-runs skip it.",
       "",
   ]
   return "\n".join(lines)
@@ -183,7 +186,15 @@ def main(argv=None) -> int:
   parser.add_argument("--workers", type=int, default=1, help="processes for make_dataset")
   parser.add_argument("--quick", action="store_true", help="n=150, 1 CoACD per category")
   parser.add_argument("--out", default="docs", help="docs folder (results/, benchmarks/)")
+  parser.add_argument("--markdown-only", action="store_true",
+                      help="rewrite the Markdown table from an existing results JSON")
   args = parser.parse_args(argv)
+  if args.markdown_only:
+    from second_grasp_jax import io
+    out = pathlib.Path(args.out)
+    io.write_text(out / "benchmarks" / "objects.md",
+                  _markdown(io.read_json(out / "results" / "objects.json")))
+    return 0
   if args.quick:
     args.n, args.coacd_per_category = 150, 1
   from second_grasp_jax import io

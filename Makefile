@@ -13,7 +13,7 @@ ARGS ?=
 PYTEST_ARGS ?=
 
 .PHONY: help venv test train eval objects render contact ik ablate \
-        bench bench-objects bench-contact bench-ik bench-env clean
+        bench bench-objects bench-render bench-contact bench-ik bench-env clean
 
 help:
 	@echo "make train    # whole pipeline (objects, renders, contact maps, IK, PPO, eval) on CONFIG=$(CONFIG)"
@@ -46,10 +46,13 @@ objects render contact ik: $(STAMP)
 ablate: $(STAMP)
 	$(CLI) ablate --config $(CONFIG) --run-dir $(RUN_DIR) $(ARGS)
 
-bench: bench-objects bench-contact bench-ik bench-env
+bench: bench-objects bench-render bench-contact bench-ik bench-env
 
 bench-objects: $(STAMP)
 	$(PY) -m second_grasp_jax.objects.bench $(ARGS)
+
+bench-render: $(STAMP)
+	$(PY) -m second_grasp_jax.contact.render_bench --quick $(ARGS)
 
 bench-contact: $(STAMP)
 	$(PY) -m second_grasp_jax.contact.bench $(ARGS)

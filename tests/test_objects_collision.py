@@ -138,3 +138,19 @@ def test_flat_piece_gets_a_minimum_box(cfg):
   assert method == "source_pieces"
   assert arrays["box_half"][0].min() == pytest.approx(cfg.collision.min_box_half)
   np.testing.assert_allclose(np.sort(arrays["box_half"][0])[1:], 0.01, atol=1e-7)
+
+
+def test_mass_properties_match_mujoco_exact_mesh_inertia(cfg):
+  lm, _ = cats.generate("hammer", 3)  # non-convex, off-centre COM
+  mesh = lm.to_trimesh()
+  props = coll.mass_properties(mesh, 500.0, 0.0, 10.0)
+  verts = " ".join(f"{x:.9g}" for x in mesh.vertices.reshape(-1))
+  faces = " ".join(str(i) for i in mesh.faces.reshape(-1))
+  xml = f"""<mujoco><asset><mesh name="m" vertex="{verts}" face="{faces}" inertia="exact"/>
+    </asset><worldbody><body><freejoint/><geom type="mesh" mesh="m" density="500"/></body>
+    </worldbody></mujoco>"""
+  model = mujoco.MjModel.from_xml_string(xml)
+  np.testing.assert_allclose(model.body_mass[1], props["mass"], rtol=1e-4)
+  np.testing.assert_allclose(model.body_ipos[1], props["com"], atol=1e-6)
+  np.testing.assert_allclose(np.sort(model.body_inertia[1]),
+                             np.linalg.eigvalsh(props["inertia"].astype(np.float64)), rtol=1e-3)

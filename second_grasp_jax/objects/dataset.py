@@ -278,6 +278,8 @@ def _make_one(out: pathlib.Path, object_id: str, category: str, obj_seed: int, s
     seed_used = obj_seed if attempt == 0 else instance_seed(obj_seed, category, attempt)
     try:
       lm, params = cats.generate(category, seed_used)
+      if not lm.to_trimesh().is_watertight:  # the contract: every mesh is closed
+        raise ShapeError("union is not watertight")
       break
     except ShapeError as e:
       if attempt == GENERATE_ATTEMPTS - 1:

@@ -142,9 +142,9 @@ def test_mixed_folder_imports_good_and_names_each_bad(tmp_path):
     assert o.part_names == [] and o.scale in dataset.PAPER_SCALES
     assert np.all(o.face_part() == -1) and len(o.face_part()) == len(o.load_mesh().faces)
     assert o.files_ok()
-  # Resume: a second run rewrites nothing and gives the same manifest.
+  # Resume: a second run (in 2 processes) rewrites nothing and gives the same manifest.
   before = {o.id: (out / o.mesh_path).stat().st_mtime_ns for o in m.objects}
-  path2 = dataset.import_meshes(src, out, scale=None, seed=3,
+  path2 = dataset.import_meshes(src, out, scale=None, seed=3, workers=2,
                                 config_overrides={**FAST, "imports.max_faces": 2000})
   assert path2.read_bytes() == path.read_bytes()
   m2 = dataset.load_manifest(path2)

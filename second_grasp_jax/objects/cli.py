@@ -18,7 +18,8 @@ def _make(args: argparse.Namespace) -> int:
 def _import(args: argparse.Namespace) -> int:
   from second_grasp_jax.objects import dataset
   path = dataset.import_meshes(args.meshes, args.out, scale=args.scale, seed=args.seed,
-                               split=args.split, config_overrides=args.set)
+                               split=args.split, config_overrides=args.set,
+                               workers=args.workers)
   m = dataset.load_manifest(path)
   print(f"{len(m.objects)} meshes imported, {len(m.skipped)} skipped -> {path}")
   return 0 if m.objects else 1
@@ -55,6 +56,8 @@ def register(subparsers) -> None:
   im.add_argument("--seed", type=int, default=0, help="seed for the per-object scale")
   im.add_argument("--split", default="train", choices=("train", "test_seen", "test_unseen"),
                   help="split recorded for every imported object")
+  im.add_argument("--workers", type=int, default=1,
+                  help="processes importing meshes in parallel (same bytes for any count)")
   im.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                   help="config override, e.g. --set imports.max_faces=50000 (repeatable)")
   im.set_defaults(func=_import)

@@ -355,19 +355,9 @@ def make_dataset(out_dir: str | pathlib.Path, n_per_category: int, seed: int = 0
       if rec is None:
         todo.append((str(out), object_id, category, obj_seed, split, fingerprint,
                      cfg.to_dict()))
-  if workers > 1 and len(todo) > 1:
-    import concurrent.futures as cf
-    import multiprocessing as mp
-    # spawn, not fork: the parent may hold JAX / native thread pools.
-    with cf.ProcessPoolExecutor(min(workers, len(todo)), mp_context=mp.get_context("spawn")) as ex:
-      outcomes = progress(ex.map(_make_one_worker, todo), desc="objects", total=len(todo),
-                          unit="obj")
-      for job, (status, value) in zip(todo, outcomes):
-        results[job[1]] = (ObjectRecord.from_json(value, out) if status == "ok" else value)
-  else:
-    for job in progress(todo, desc="objects", unit="obj"):
-      status, value = _make_one_worker(job)
-      results[job[1]] = ObjectRecord.from_json(value, out) if status == "ok" else value
+  for job, (status, value) in zip(todo, _run_jobs(_make_one_worker, todo, workers,
+                                                  desc="objects", unit="obj")):
+    results[job[1]] = ObjectRecord.from_json(value, out) if status == "ok" else value
   records, skipped = [], []
   for object_id, rec in results.items():
     if isinstance(rec, ObjectRecord):
@@ -392,9 +382,50 @@ def _choose_scale(seed: int, object_id: str, scales: Sequence[float]) -> float:
   return float(scales[int(rng.integers(len(scales)))])
 
 
+def _import_one_worker(args) -> tuple[str, Any]:
+  """One user mesh -> ("ok", record json) or ("error", reason); resumes."""
+  from second_grasp_jax.objects import meshio
+  out, object_id, path, rel, category, obj_scale, split, cfg_dict = args
+  out, path, cfg = pathlib.Path(out), pathlib.Path(path), locked(cfg_dict)
+  try:
+    src_hash = io.file_sha256(path)
+    fingerprint = io.tree_fingerprint(GENERATOR_VERSION, src_hash, float(obj_scale), split,
+                                      cfg.imports.to_dict(), _collision_key(cfg),
+                                      cfg.mass.to_dict())
+    rec = _existing_record(out / object_id, fingerprint)
+    if rec is None:
+      mesh, notes = meshio.load_user_mesh(path, cfg.imports, float(obj_scale))
+      for note in notes:
+        warn(f"{rel}: {note}")
+      pieces = None
+      if cfg.imports.use_source_pieces and path.name == "decomposed.obj":
+        pieces = meshio.source_pieces(path, mesh) or None
+      rec = _write_object(
+          out, object_id, mesh, np.full(len(mesh.faces), -1, np.int32), cfg, pieces=pieces,
+          category=category, split=split, scale=float(obj_scale),
+          scale_extent=cfg.imports.scale_extent, part_names=[], source=rel,
+          params=dict(source_sha256=src_hash), warnings=notes, fingerprint=fingerprint)
+    return "ok", rec.to_json()
+  except Exception as e:  # reported and skipped by the parent
+    return "error", (e.reason if isinstance(e, meshio.MeshError)
+                     else f"{type(e).__name__}: {e}")
+
+
+def _run_jobs(fn, jobs: list, workers: int, desc: str, unit: str) -> list:
+  """fn over jobs, in order; in `workers` spawned processes when > 1."""
+  if workers > 1 and len(jobs) > 1:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    # spawn, not fork: the parent may hold JAX / native thread pools.
+    with cf.ProcessPoolExecutor(min(workers, len(jobs)),
+                                mp_context=mp.get_context("spawn")) as ex:
+      return list(progress(ex.map(fn, jobs), desc=desc, total=len(jobs), unit=unit))
+  return [fn(job) for job in progress(jobs, desc=desc, unit=unit)]
+
+
 def import_meshes(src_dir: str | pathlib.Path, out_dir: str | pathlib.Path,
                   scale: float | None = None, seed: int = 0, split: str = "train",
-                  config_overrides=None) -> pathlib.Path:
+                  config_overrides=None, workers: int = 1) -> pathlib.Path:
   """Imports a folder of user meshes (or a DexGraspNet tree) as a dataset.
 
   Each mesh is repaired (see `meshio.repair_mesh`), centred on its bounding-box
@@ -411,6 +442,7 @@ def import_meshes(src_dir: str | pathlib.Path, out_dir: str | pathlib.Path,
     seed: seeds the per-object scale choice.
     split: the split recorded for every object.
     config_overrides: dotted-key overrides of `default_config()`.
+    workers: processes importing meshes in parallel (same bytes for any count).
 
   Returns:
     The manifest path.
@@ -424,38 +456,22 @@ def import_meshes(src_dir: str | pathlib.Path, out_dir: str | pathlib.Path,
     raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
   if scale is not None and not (np.isfinite(scale) and scale > 0):
     raise ValueError(f"scale must be a positive number of metres, got {scale}")
+  if workers < 1:
+    raise ValueError(f"workers must be >= 1, got {workers}")
   src, out = pathlib.Path(src_dir), pathlib.Path(out_dir)
   sources = list(meshio.iter_sources(src))
   out.mkdir(parents=True, exist_ok=True)
+  jobs = [(str(out), object_id, str(path), path.relative_to(src).as_posix(), category,
+           scale if scale is not None else _choose_scale(seed, object_id, cfg.imports.scales),
+           split, cfg.to_dict()) for object_id, path, category in sources]
+  outcomes = _run_jobs(_import_one_worker, jobs, workers, desc="import", unit="mesh")
   records, skipped = [], []
-  for object_id, path, category in progress(sources, desc="import", unit="mesh"):
-    rel = path.relative_to(src).as_posix()
-    try:
-      src_hash = io.file_sha256(path)
-      obj_scale = float(scale) if scale is not None else _choose_scale(
-          seed, object_id, cfg.imports.scales)
-      fingerprint = io.tree_fingerprint(GENERATOR_VERSION, src_hash, obj_scale, split,
-                                        cfg.imports.to_dict(), _collision_key(cfg),
-                                        cfg.mass.to_dict())
-      rec = _existing_record(out / object_id, fingerprint)
-      if rec is None:
-        mesh, notes = meshio.load_user_mesh(path, cfg.imports, obj_scale)
-        for note in notes:
-          warn(f"{rel}: {note}")
-        pieces = None
-        if cfg.imports.use_source_pieces and path.name == "decomposed.obj":
-          pieces = meshio.source_pieces(path, mesh) or None
-        rec = _write_object(
-            out, object_id, mesh, np.full(len(mesh.faces), -1, np.int32), cfg, pieces=pieces,
-            category=category, split=split, scale=obj_scale,
-            scale_extent=cfg.imports.scale_extent, part_names=[], source=rel,
-            params=dict(source_sha256=src_hash), warnings=notes, fingerprint=fingerprint)
-    except Exception as e:  # one bad file never kills the batch
-      reason = e.reason if isinstance(e, meshio.MeshError) else f"{type(e).__name__}: {e}"
-      warn(f"skipping {rel}: {reason}")
-      skipped.append(dict(source=rel, reason=reason))
-      continue
-    records.append(rec)
+  for job, (status, value) in zip(jobs, outcomes):
+    if status == "ok":
+      records.append(ObjectRecord.from_json(value, out))
+    else:  # one bad file never kills the batch
+      warn(f"skipping {job[3]}: {value}")
+      skipped.append(dict(source=job[3], reason=value))
   _report_skipped(skipped)
   return _write_manifest(out, records, skipped, kind="import", seed=seed,
                          scale=scale, config=cfg.to_dict())

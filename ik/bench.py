@@ -149,7 +149,11 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
     print(f"GPU {dev.device_kind}: {results['gpu_poses_per_s_12']:.0f} poses/s "
           f"(batch {gb}, 12 iterations, shadow)")
     with jax.default_device(jax.devices("cpu")[0]):
-      fn = solver.batched_solver.__wrapped__(kin, solver.SolverParams(iterations=12))
+      # A fresh model whose arrays live on the CPU, so nothing crosses devices.
+      from second_grasp_jax import hands
+      cpu_kin = kinematics.make_kinematics(hands.load("shadow"))
+      fn = solver.batched_solver.__wrapped__(cpu_kin,
+                                             solver.SolverParams(iterations=12))
       results["cpu_poses_per_s_12"] = throughput(cpu_batch)
   else:
     results["gpu_poses_per_s_12"] = None

@@ -125,6 +125,7 @@ def test_limits_never_violated(allegro_problem):
 
 
 def test_mink_peer_reaches_the_same_target(allegro_problem):
+  pytest.importorskip("mink")  # bench-only peer: mink==1.3.0, daqp==0.11.0
   kin, h_star, pts, masks, _, _ = allegro_problem
   h0 = h_star.copy()
   h0[6:] = np.clip(h0[6:] - 0.1, kin.lower[6:], kin.upper[6:])

@@ -36,12 +36,21 @@ def _run_dir(args) -> str:
   return args.run_dir or os.path.join("runs", name)
 
 
+def _compile_cache() -> None:
+  """Persistent XLA cache (before JAX is imported): a resumed or repeated run
+  skips the minutes of MJX + PPO compilation. JAX_COMPILATION_CACHE_DIR wins."""
+  import os
+  os.environ.setdefault("JAX_COMPILATION_CACHE_DIR",
+                        os.path.abspath(".jax_cache"))
+
+
 def _load_cfg(args):
   from second_grasp_jax.train import config
   return config.load(args.config, args.overrides)
 
 
 def _pipeline(args: argparse.Namespace) -> int:
+  _compile_cache()
   from second_grasp_jax.train import pipeline
   cfg = _load_cfg(args)
   status = pipeline.run(cfg, _run_dir(args), until=args.until, resume=args.resume)
@@ -55,12 +64,14 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
+  _compile_cache()
   from second_grasp_jax.train import evaluate_cli
   return evaluate_cli.run(args.config, _run_dir(args), args.overrides,
                           objects_dir=args.objects)
 
 
 def _ablate(args: argparse.Namespace) -> int:
+  _compile_cache()
   from second_grasp_jax.train import ablate
   cfg = _load_cfg(args)
   table = ablate.run(cfg, _run_dir(args), variants=args.variants,

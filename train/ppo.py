@@ -44,6 +44,32 @@ from second_grasp_jax.train import checkpoint
 
 compat.install()
 
+
+def _replicate_like_pmap(x, devices):
+  """`jax.device_put_replicated` onto the sharding Brax's pmap outputs have.
+
+  Brax's pmap (axis "i") returns NamedSharding(Mesh(devices, ("i",)), P("i"));
+  an input placed any other way (compat's shim: one device, or axis "d") makes
+  the SECOND training epoch compile the whole PPO step again (measured: minutes
+  with MJX on a CPU). Placing the training state like the outputs from the start
+  keeps it at one compile.
+  """
+  devices = list(devices)
+  mesh = jax.sharding.Mesh(np.array(devices), ("i",))
+  sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("i"))
+
+  def put(leaf):
+    leaf = jnp.asarray(leaf)
+    return jax.device_put(jnp.broadcast_to(leaf[None], (len(devices),) + leaf.shape),
+                          sharding)
+
+  return jax.tree_util.tree_map(put, x)
+
+
+if getattr(jax, "device_put_replicated", None) is getattr(
+    compat, "_device_put_replicated", object()):
+  jax.device_put_replicated = _replicate_like_pmap
+
 from brax.training.acme import running_statistics  # noqa: E402
 from brax.training.acme import specs  # noqa: E402
 from brax.training.agents.ppo import networks as ppo_networks  # noqa: E402
@@ -166,11 +192,17 @@ class SuccessEventEnv:
   def unwrapped(self):
     return getattr(self._env, "unwrapped", self._env)
 
-  def reset(self, rng):
-    state = self._env.reset(rng)
+  def _with_zero_event(self, state):
     metrics = dict(state.metrics)
     metrics[self._key + "_event"] = jnp.zeros_like(metrics[self._key])
     return state.replace(metrics=metrics)
+
+  def reset(self, rng):
+    return self._with_zero_event(self._env.reset(rng))
+
+  def reset_with_object(self, rng, row):
+    """For wrappers that pick each world's object (envs.LiftEnv)."""
+    return self._with_zero_event(self._env.reset_with_object(rng, row))
 
   def step(self, state, action):
     prev = state.metrics[self._key]
@@ -338,11 +370,10 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
     TrainResult with the final params and Brax's `make_policy`.
   """
   from second_grasp_jax.train import export
-  cfglib_cfg = cfg
   out_dir = pathlib.Path(out_dir)
   out_dir.mkdir(parents=True, exist_ok=True)
   ckpt_dir = out_dir / "checkpoints"
-  io.write_text(out_dir / "config.json", cfglib.to_json(cfglib_cfg) + "\n")
+  io.write_text(out_dir / "config.json", cfglib.to_json(cfg) + "\n")
 
   n_dev = jax.local_device_count()
   if cfg.ppo.max_devices_per_host:

@@ -58,10 +58,14 @@ def _time_rollout(reset, step, num_worlds: int, num_steps: int, action_size: int
   state = reset_j(jax.random.split(jax.random.PRNGKey(seed), num_worlds))
   jax.block_until_ready(state)
   t_reset = time.perf_counter() - t0
+  print(f"  {num_worlds} worlds: reset compiled+ran in {t_reset:.1f} s",
+        file=sys.stderr, flush=True)
   t0 = time.perf_counter()
   out = roll_j(state, jax.random.PRNGKey(seed + 1))
   jax.block_until_ready(out)
   t_compile = time.perf_counter() - t0
+  print(f"  {num_worlds} worlds: rollout compiled+ran in {t_compile:.1f} s",
+        file=sys.stderr, flush=True)
   state = out[0]
   t0 = time.perf_counter()
   out = roll_j(state, jax.random.PRNGKey(seed + 2))
@@ -168,15 +172,15 @@ def main(argv=None) -> int:
   parser.add_argument("--playground-worlds", type=int, default=4096)
   parser.add_argument("--no-playground", action="store_true")
   parser.add_argument("--quick", action="store_true",
-                      help="CPU-sized run: 32 worlds, 10 steps, 32 objects")
+                      help="CPU-sized run: 16 worlds, 5 steps, 16 objects")
   parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                       help="env config override (repeatable)")
   parser.add_argument("--out-json", default="docs/results/env.json")
   parser.add_argument("--out-md", default="docs/benchmarks/env.md")
   args = parser.parse_args(argv)
   if args.quick:
-    args.worlds, args.steps, args.objects = [32], 10, 32
-    args.playground_worlds = 32
+    args.worlds, args.steps, args.objects = [16], 5, 16
+    args.playground_worlds = 16
   from second_grasp_jax import io  # pylint: disable=g-import-not-at-top
   import jax  # pylint: disable=g-import-not-at-top
 

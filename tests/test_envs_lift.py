@@ -354,3 +354,13 @@ def test_bank_geometry_features_are_fixed_size(env):
   assert np.all(np.isfinite(np.asarray(bank.geo)))
   axis = np.asarray(bank.region[:, 3:6])
   np.testing.assert_allclose(np.linalg.norm(axis, axis=1), 1.0, atol=1e-5)
+
+
+def test_cli_registers_env_check():
+  import argparse  # pylint: disable=g-import-not-at-top
+  from second_grasp_jax.envs import cli  # pylint: disable=g-import-not-at-top
+  parser = argparse.ArgumentParser()
+  cli.register(parser.add_subparsers(dest="command"))
+  args = parser.parse_args(["env-check", "--worlds", "2", "--set", "max_boxes=2"])
+  assert args.func is not None and args.worlds == 2 and args.set == ["max_boxes=2"]
+  assert "env-check" in parser.format_help()

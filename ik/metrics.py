@@ -65,3 +65,21 @@ def coverage_batch(hand: str, meshes: list, h: np.ndarray,
   out = {k: float(np.mean([r[k] for r in rows])) if rows else 0.0 for k in keys}
   out["per_row"] = rows
   return out
+
+
+def sdf_grid(mesh: trimesh.Trimesh, resolution: int = 24,
+             margin: float = 0.03) -> dict:
+  """Signed-distance grid of a mesh (positive OUTSIDE), for the solver's SDF rows.
+
+  Returns:
+    dict grid (G, G, G) float32 over the bounding box grown by `margin`, origin
+    (3,), spacing () (cubic cells; G = resolution along the longest side).
+  """
+  lo = mesh.bounds[0] - margin
+  hi = mesh.bounds[1] + margin
+  spacing = float(np.max(hi - lo) / (resolution - 1))
+  axes = [lo[i] + spacing * np.arange(resolution) for i in range(3)]
+  pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
+  sd = -signed_distance(mesh, pts)
+  return {"grid": sd.reshape((resolution,) * 3).astype(np.float32),
+          "origin": lo.astype(np.float32), "spacing": np.float32(spacing)}

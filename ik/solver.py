@@ -100,6 +100,38 @@ def _surface_rows(p, jac, points, normals, valid, weight, target_gap, upper,
   return rows, jrows
 
 
+def sdf_value(sdf: dict, x: jax.Array) -> jax.Array:
+  """Trilinear signed distance (positive outside) at (3,) x from a grid.
+
+  sdf: grid (G, G, G) sampled at origin + spacing * (i, j, k); origin (3,);
+  spacing (). Points beyond the grid take the boundary value.
+  """
+  grid = sdf["grid"]
+  g = jnp.asarray(grid.shape[:3])
+  u = jnp.clip((x - sdf["origin"]) / sdf["spacing"], 0.0, g - 1.0001)
+  i0 = jnp.floor(u).astype(jnp.int32)
+  t = u - i0
+  val = 0.0
+  for dx in (0, 1):
+    for dy in (0, 1):
+      for dz in (0, 1):
+        w = ((t[0] if dx else 1 - t[0]) * (t[1] if dy else 1 - t[1])
+             * (t[2] if dz else 1 - t[2]))
+        val = val + w * grid[i0[0] + dx, i0[1] + dy, i0[2] + dz]
+  return val
+
+
+def _sdf_rows(p, jac, sdf, weight, target, upper):
+  """Object-SDF rows w (phi - target) while phi < upper, Jacobian w grad^T J."""
+  phi, grad = jax.vmap(jax.value_and_grad(lambda x: sdf_value(sdf, x)))(p)
+  grad = grad / jnp.maximum(jnp.linalg.norm(grad, axis=-1, keepdims=True), 1e-6)
+  active = phi < upper
+  rows = jnp.where(active, weight * (phi - target), 0.0)
+  jrows = jnp.where(active[:, None], weight * jnp.einsum("kc,kcj->kj", grad, jac),
+                    0.0)
+  return rows, jrows
+
+
 def _residual(kin, h, points, masks):
   tips = kin_lib.points(kin, h, kin.tip_slice)
   y, has = nearest_targets(tips, points, masks)
@@ -110,7 +142,8 @@ def _residual(kin, h, points, masks):
 
 def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
              normals: jax.Array, valid: jax.Array, masks: jax.Array,
-             params: SolverParams) -> tuple[jax.Array, jax.Array, jax.Array]:
+             params: SolverParams, sdf: dict | None = None
+             ) -> tuple[jax.Array, jax.Array, jax.Array]:
   """One damped least-squares update (module docstring, steps 1-3).
 
   Args:
@@ -119,6 +152,8 @@ def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
     points, normals: (N, 3) contact map; valid: (N,) bool.
     masks: (F, N) finger regions.
     params: solver settings.
+    sdf: optional object signed-distance grid (`sdf_value`); when given, the
+      keep-out and contact rows use it instead of the map's tangent planes.
 
   Returns:
     h_new: (nq,) updated, clipped to the joint limits;
@@ -138,15 +173,23 @@ def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
   e = [((tips - y) * has[:, None]).reshape(-1)]                    # (3F,)
   jrows = [(jtips * has[:, None, None]).reshape(-1, kin.nq)]        # (3F, nq)
   if use_palm:
-    r, jr = _surface_rows(p[f:f + 1], jac[f:f + 1], points, normals, valid,
-                          params.keepout_weight, params.keepout_margin,
-                          params.keepout_margin, params.keepout_radius)
+    if sdf is None:
+      r, jr = _surface_rows(p[f:f + 1], jac[f:f + 1], points, normals, valid,
+                            params.keepout_weight, params.keepout_margin,
+                            params.keepout_margin, params.keepout_radius)
+    else:
+      r, jr = _sdf_rows(p[f:f + 1], jac[f:f + 1], sdf, params.keepout_weight,
+                        params.keepout_margin, params.keepout_margin)
     e.append(r)
     jrows.append(jr)
   if use_contact:
-    r, jr = _surface_rows(p[f + 1:stop], jac[f + 1:stop], points, normals, valid,
-                          params.contact_weight, 0.0, params.contact_band,
-                          params.keepout_radius)
+    if sdf is None:
+      r, jr = _surface_rows(p[f + 1:stop], jac[f + 1:stop], points, normals,
+                            valid, params.contact_weight, 0.0,
+                            params.contact_band, params.keepout_radius)
+    else:
+      r, jr = _sdf_rows(p[f + 1:stop], jac[f + 1:stop], sdf,
+                        params.contact_weight, 0.0, params.contact_band)
     e.append(r)
     jrows.append(jr)
   e = jnp.concatenate(e)
@@ -167,7 +210,7 @@ def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
 
 def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
           normals: jax.Array, valid: jax.Array, masks: jax.Array,
-          params: SolverParams = SolverParams()) -> dict:
+          params: SolverParams = SolverParams(), sdf: dict | None = None) -> dict:
   """Runs `params.iterations` DLS steps from h0 for one contact map.
 
   Returns:
@@ -176,7 +219,7 @@ def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
     (nearest targets at the final h).
   """
   def body(h, _):
-    h_new, res, _ = dls_step(kin, h, points, normals, valid, masks, params)
+    h_new, res, _ = dls_step(kin, h, points, normals, valid, masks, params, sdf)
     return h_new, res
   h, hist = jax.lax.scan(body, h0, None, length=params.iterations)
   res, y = _residual(kin, h, points, masks)
@@ -185,7 +228,8 @@ def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
 
 
 def solve_map(kin: kin_lib.HandKinematics, points: jax.Array, normals: jax.Array,
-              valid: jax.Array, params: SolverParams = SolverParams()) -> dict:
+              valid: jax.Array, params: SolverParams = SolverParams(),
+              sdf: dict | None = None) -> dict:
   """Contact map -> pseudo pose: assignment, h0, DLS (one row; vmap for batches).
 
   Args:
@@ -205,7 +249,7 @@ def solve_map(kin: kin_lib.HandKinematics, points: jax.Array, normals: jax.Array
   a = assign_lib.assign_fingers(points, normals, valid, kin.n_fingers,
                                 kin.spec.thumb_index, params.min_spread)
   h0 = init_lib.initial_pose(kin, a, params.standoff)
-  out = solve(kin, h0, points, normals, valid, a.masks, params)
+  out = solve(kin, h0, points, normals, valid, a.masks, params, sdf)
   out.update(h0=h0, masks=a.masks, status=a.status)
   return out
 
@@ -214,3 +258,13 @@ def solve_map(kin: kin_lib.HandKinematics, points: jax.Array, normals: jax.Array
 def batched_solver(kin: kin_lib.HandKinematics, params: SolverParams):
   """jit(vmap(solve_map)) over rows: f(points (B, N, 3), normals, valid (B, N))."""
   return jax.jit(jax.vmap(lambda p, n, v: solve_map(kin, p, n, v, params)))
+
+
+@functools.lru_cache(maxsize=32)
+def batched_solver_sdf(kin: kin_lib.HandKinematics, params: SolverParams):
+  """Like `batched_solver`, with per-row object SDF grids:
+  f(points, normals, valid, grid (B, G, G, G), origin (B, 3), spacing (B,))."""
+  def one(p, n, v, grid, origin, spacing):
+    return solve_map(kin, p, n, v, params,
+                     {"grid": grid, "origin": origin, "spacing": spacing})
+  return jax.jit(jax.vmap(one))

@@ -112,13 +112,24 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
   variants = {str(it): solver.SolverParams(iterations=it) for it in ITERATIONS}
   variants["12+contact"] = solver.SolverParams(iterations=12, contact_weight=0.3,
                                                contact_points=32)
+  variants["12+sdf"] = solver.SolverParams(iterations=12, contact_weight=0.3,
+                                           contact_points=32, keepout_weight=1.0)
+  t0 = time.perf_counter()
+  grids = [metrics.sdf_grid(mesh) for mesh in meshes]
+  sdf_args = tuple(np.stack([g[k] for g in grids])
+                   for k in ("grid", "origin", "spacing"))
+  results["sdf_grid_s_per_object"] = (time.perf_counter() - t0) / m
   ours_12 = {}
   for hand in HANDS:
     results[hand] = {}
     for key, params in variants.items():
       kin = kinematics.load_kinematics(hand, n_contact=params.contact_points)
-      fn = solver.batched_solver(kin, params)
-      out, t = _timed(fn, P, N, V, repeats=1 if quick else 3)
+      if key.endswith("sdf"):
+        fn = solver.batched_solver_sdf(kin, params)
+        out, t = _timed(fn, P, N, V, *sdf_args, repeats=1 if quick else 3)
+      else:
+        fn = solver.batched_solver(kin, params)
+        out, t = _timed(fn, P, N, V, repeats=1 if quick else 3)
       cov = metrics.coverage_batch(hand, meshes, np.asarray(out["h"]), n_surface)
       res = np.asarray(out["residual"])
       row = {"s_per_pose": t / m, "cov2": cov["cov2"], "cov5": cov["cov5"],
@@ -213,7 +224,11 @@ def _write(results: dict, out_json, out_md) -> None:
   lines += [
       "",
       "`12+contact`: 12 iterations with the optional inner-surface contact term "
-      "(contact_weight 0.3, 32 samples); not the paper's objective.",
+      "against the contact map's tangent planes (contact_weight 0.3, 32 samples). "
+      "`12+sdf`: the same term and a palm keep-out (keepout_weight 1) against a "
+      "24^3 object signed-distance grid (`metrics.sdf_grid`, "
+      f"{results.get('sdf_grid_s_per_object', 0):.2f} s per object, not "
+      "included in s/pose). Neither is the paper's objective (fingertips only).",
       "",
       "| throughput, 12 iterations, Shadow | poses/s |",
       "|---|---|",

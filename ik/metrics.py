@@ -67,19 +67,27 @@ def coverage_batch(hand: str, meshes: list, h: np.ndarray,
   return out
 
 
-def sdf_grid(mesh: trimesh.Trimesh, resolution: int = 24,
-             margin: float = 0.03) -> dict:
+def sdf_grid(mesh: trimesh.Trimesh, resolution: int = 24, margin: float = 0.03,
+             n_surface: int = 30000, seed: int = 0) -> dict:
   """Signed-distance grid of a mesh (positive OUTSIDE), for the solver's SDF rows.
+
+  Unsigned distance from a k-d tree over `n_surface` area-uniform surface samples
+  (error ~ the sample spacing, about 1 mm for a 10 cm object), sign from
+  `mesh.contains` (ray tests): fast enough for hundreds of objects on a CPU.
 
   Returns:
     dict grid (G, G, G) float32 over the bounding box grown by `margin`, origin
     (3,), spacing () (cubic cells; G = resolution along the longest side).
   """
+  from scipy.spatial import cKDTree
   lo = mesh.bounds[0] - margin
   hi = mesh.bounds[1] + margin
   spacing = float(np.max(hi - lo) / (resolution - 1))
   axes = [lo[i] + spacing * np.arange(resolution) for i in range(3)]
   pts = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
-  sd = -signed_distance(mesh, pts)
+  surf, _ = trimesh.sample.sample_surface(mesh, n_surface, seed=seed)
+  dist, _ = cKDTree(surf).query(pts)
+  inside = mesh.contains(pts)
+  sd = np.where(inside, -dist, dist)
   return {"grid": sd.reshape((resolution,) * 3).astype(np.float32),
           "origin": lo.astype(np.float32), "spacing": np.float32(spacing)}

@@ -225,3 +225,26 @@ def test_pipeline_resumes_and_cli(pipeline_run, capsys):
   assert rc == 0 and "pseudo poses" in capsys.readouterr().out
   assert cli.main(["ik", "--maps", str(maps_dir / "nope"), "--hand", "allegro"]) == 2
   assert cli.main(["ik", "--maps", str(maps_dir), "--hand", "robonaut"]) == 2
+
+
+def test_sdf_grid_and_trilinear_lookup():
+  import trimesh
+  from second_grasp_jax.ik import metrics
+  # Trilinear interpolation reproduces a linear field exactly.
+  g = 6
+  origin = np.array([-0.1, -0.05, 0.0], np.float32)
+  spacing = np.float32(0.02)
+  idx = np.stack(np.meshgrid(*[np.arange(g)] * 3, indexing="ij"), -1)
+  coef = np.array([0.3, -0.7, 1.1], np.float32)
+  grid = ((origin + spacing * idx) @ coef + 0.01).astype(np.float32)
+  sdf = {"grid": jnp.asarray(grid), "origin": jnp.asarray(origin),
+         "spacing": jnp.asarray(spacing)}
+  x = np.array([-0.031, 0.013, 0.047], np.float32)
+  np.testing.assert_allclose(float(solver.sdf_value(sdf, jnp.asarray(x))),
+                             x @ coef + 0.01, atol=1e-6)
+  # The mesh grid: negative inside, positive outside, ~distance to the surface.
+  box = trimesh.creation.box(extents=[0.06, 0.06, 0.06])
+  s = metrics.sdf_grid(box, resolution=16)
+  lookup = {k: jnp.asarray(v) for k, v in s.items()}
+  assert float(solver.sdf_value(lookup, jnp.zeros(3))) < -0.025
+  assert abs(float(solver.sdf_value(lookup, jnp.array([0.05, 0.0, 0.0]))) - 0.02) < 4e-3

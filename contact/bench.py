@@ -8,8 +8,9 @@ On `n_per_category x 15` procedural objects (`objects.make_dataset`) it measures
   after the semantic stage and after full SGCR, for the geometric proposer as is
   and with its boxes perturbed (`--box-noise`: each side moved outwards by up to
   that fraction of the box size and the box shifted, a stand-in for a VLM's loose
-  boxes), and for SGCR in the paper's main-text form (all top-10 % points are
-  seeds, no distance limit) beside the default (appendix) form;
+  boxes), each for SGCR in its default, main-text form (all top-10 % points are
+  seeds, no distance limit) and in the appendix's form (the seeds' connected
+  component of largest score, pairs within 0.3 of the object's size);
 - CPU seconds per object for each stage (render, proposals + masks, volume grid,
   SGCR), the first object's JIT compile excluded and reported apart;
 - SGCR alone, jitted and batched over objects (each with its intents padded to
@@ -135,8 +136,8 @@ def run_bench(n_per_category: int, resolution: int, work_dir: pathlib.Path,
   from second_grasp_jax.progress import progress, warn
 
   cfg = config_lib.apply_overrides(maps.default_config(), list(overrides))
-  paper_cfg = config_lib.apply_overrides(
-      cfg, ["sgcr.seed_component=all", "sgcr.pair_max_distance=1.0"])
+  appendix_cfg = config_lib.apply_overrides(
+      cfg, ["sgcr.seed_component=largest", "sgcr.pair_max_distance=0.3"])
   cfg_q = quality.default_config()
   n_points = cfg.sgcr.num_points
 
@@ -165,9 +166,11 @@ def run_bench(n_per_category: int, resolution: int, work_dir: pathlib.Path,
   proposer = proposals.make_proposer(pcfg)
   segmenter = segment.make_segmenter(pcfg.segment)
   rng = np.random.default_rng(seed)
-  conditions = {"geometric": cfg, "geometric_paper_main_text": paper_cfg}
+  noisy = f"geometric_box_noise_{box_noise:g}"
+  conditions = {"geometric": cfg, "geometric_appendix_seeds": appendix_cfg}
   if box_noise > 0:
-    conditions[f"geometric_box_noise_{box_noise:g}"] = cfg
+    conditions[noisy] = cfg
+    conditions[noisy + "_appendix_seeds"] = appendix_cfg
   rows = {c: {"name": [], "overlap": []} for c in conditions}
   timings = {"propose_segment_s": [], "volume_s": [], "sgcr_s": []}
   first_sgcr_s, skipped, samples = None, [], []
@@ -185,13 +188,13 @@ def run_bench(n_per_category: int, resolution: int, work_dir: pathlib.Path,
       if not intents:
         raise ValueError("no valid grasp intent")
       inputs = {"geometric": (intents, masks, conf),
-                "geometric_paper_main_text": (intents, masks, conf)}
+                "geometric_appendix_seeds": (intents, masks, conf)}
       if box_noise > 0:
         h, w = views["depth"].shape[1:]
-        noisy = perturb_boxes(intents, rng, box_noise, w, h)
-        inputs[f"geometric_box_noise_{box_noise:g}"] = (
-            noisy, segmenter.segment_intents(views, noisy),
-            proposals.confidences_array(noisy))
+        loose = perturb_boxes(intents, rng, box_noise, w, h)
+        inputs[noisy] = (loose, segmenter.segment_intents(views, loose),
+                         proposals.confidences_array(loose))
+        inputs[noisy + "_appendix_seeds"] = inputs[noisy]
       key = jax.random.fold_in(jax.random.key(seed), n)
       for cond, ccfg in conditions.items():
         its, m, c = inputs[cond]

@@ -72,14 +72,15 @@ def default_config() -> config_lib.ConfigDict:
       # "all": every top-scored point is a seed (the paper's main text);
       # "largest": only the connected component of seeds with the largest total
       # score (the appendix's "high-confidence seed component"); seeds closer
-      # than seed_link_factor x the mean point spacing are connected. The main
-      # text's form is seed_component="all", pair_max_distance=1.0.
-      "seed_component": "largest",
+      # than seed_link_factor x the mean point spacing are connected. The
+      # appendix's form is seed_component="largest", pair_max_distance=0.3: more
+      # compact maps (fewer components) at a lower IoU (docs/benchmarks/contact.md).
+      "seed_component": "all",
       "seed_link_factor": 5.0,
       # Candidates pair only with seeds closer than this fraction of the object's
       # size (the diagonal of the lifted points' bounding box): the appendix's
       # "expand only to nearby candidate points". >= 1 disables it.
-      "pair_max_distance": 0.3,
+      "pair_max_distance": 1.0,
       "samples_per_segment": 16,
       # A segment sample is inside when sdf <= this many voxels (volume.py's grid
       # is already the object dilated by about half a voxel).
@@ -109,9 +110,9 @@ class SgcrParams(NamedTuple):
   alpha: float = 0.5
   neighbours: tuple[tuple[float, ...], ...] = ()  # (I, I) weights, 0 on the diagonal
   seed_fraction: float = 0.1
-  seed_component: str = "largest"
+  seed_component: str = "all"
   seed_link_factor: float = 5.0
-  pair_max_distance: float = 0.3
+  pair_max_distance: float = 1.0
   samples_per_segment: int = 16
   inside_tolerance_voxels: float = 0.25
   seed_chunk: int = 32

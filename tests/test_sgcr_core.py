@@ -397,9 +397,10 @@ def test_convex_pairs_max_distance(scene):
   np.testing.assert_array_equal(np.asarray(keep), [True, True, False, False])
 
 
-def test_sgcr_default_seed_component_is_compact(scene):
+def test_sgcr_appendix_seed_component_is_compact(scene):
   cfg = sgcr.default_config()
   cfg.num_points = 128
+  cfg.seed_component, cfg.pair_max_distance = "largest", 0.3
   out = sgcr.sgcr(_inputs(scene), jax.random.key(0), sgcr.params_from_config(cfg))
   valid, keep, seed = (np.asarray(out.valid_raw), np.asarray(out.valid),
                        np.asarray(out.seed))

@@ -306,6 +306,30 @@ def markdown(result: dict) -> str:
     if t:
       lines.append(f"| {dev} | {t['batch_objects']} | {t['objects_per_s']:.1f} | "
                    f"{t['rows_per_s']:.1f} | {t['compile_s']:.1f} |")
+  q = result["quality"]["geometric"]["name"]["summary"]
+  lines += [
+      "",
+      "Notes (why SGCR gains little precision here):",
+      "",
+      f"- Full SGCR vs raw precision (geometric proposer, name rule): "
+      f"{q['sgcr']['precision']:.3f} vs {q['raw']['precision']:.3f}. The geometric "
+      "proposer boxes the pixels of a 3D part cut, so its errors are the same in "
+      "every view (the cross-view check cannot flag them) and, in the rows we "
+      "inspected, lie on the "
+      "same convex piece as the right region (a cut at the wrong height of a "
+      "cylinder), where every segment stays inside the object and the "
+      "local-convexity test keeps them. SGCR removes leakage that is inconsistent "
+      "across views or geometrically separated from the seeds, which is what the "
+      "loose-box condition adds (per-view, independent box noise).",
+      "- `semantic` is the set S_norm >= `sgcr.semantic_threshold` (0.5), reported "
+      "to show how selective the cross-view scores are; SGCR itself does not "
+      "threshold them (its candidates are all lifted points).",
+      "- `*_appendix_seeds`: seeds = their connected component of largest score, "
+      "pairs within 0.3 of the object's size (the appendix's wording): fewer "
+      "components, lower IoU.",
+      "- GPU figures come from the same command on a GPU machine (the JSON's "
+      "`sgcr_batched` is keyed by device).",
+  ]
   return "\n".join(lines) + "\n"
 
 

@@ -7,8 +7,8 @@ iterations, Shadow and Allegro), batched throughput, and mink on the same target
 Objects come from `second_grasp_jax.objects.make_dataset` (procedural, part
 labelled; collision "hull" to keep it fast), one contact map per object sampled
 from one labelled part (`regions.region_map` with a face mask: a stand-in for
-SGCR maps). `--maps DIR` uses an existing contact_maps.npz instead (with
-`--objects DIR` for its meshes). Writes docs/results/ik.json and
+SGCR maps). `--maps DIR --objects-dir DIR` uses an existing contact_maps.npz (and
+the objects its rows refer to) instead. Writes docs/results/ik.json and
 docs/benchmarks/ik.md; prints the figures.
 
 s_per_pose is the wall time of one batched call over all rows divided by the rows
@@ -77,6 +77,24 @@ def _maps(meshes, masks, seed: int):
   return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
 
 
+def _given_maps(maps_dir, objects_dir, n_rows: int):
+  """(meshes, maps, source) from an existing contact_maps.npz + objects folder."""
+  from second_grasp_jax import io, objects
+  if not objects_dir:
+    raise ValueError("--maps needs --objects-dir (the meshes the maps refer to)")
+  maps = io.read_npz(pathlib.Path(maps_dir) / "contact_maps.npz")
+  recs = objects.load_manifest(objects_dir).objects
+  rows = np.arange(min(n_rows, len(maps["points"])))
+  maps = {k: maps[k][rows] for k in ("points", "normals", "valid", "object_index")}
+  cache = {}
+  meshes = []
+  for i in maps["object_index"]:
+    if int(i) not in cache:
+      cache[int(i)] = recs[int(i)].load_mesh()
+    meshes.append(cache[int(i)])
+  return meshes, maps, f"objects in {objects_dir} ({len(cache)} distinct)"
+
+
 def _timed(fn, *args, repeats: int = 3):
   out = fn(*args)
   out["h"].block_until_ready()          # compile + first run
@@ -92,19 +110,24 @@ def _timed(fn, *args, repeats: int = 3):
 def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
         mink_rows: int = 30, throughput_batch: int | None = None,
         n_surface: int = 1024, out_json="docs/results/ik.json",
-        out_md="docs/benchmarks/ik.md") -> dict:
+        out_md="docs/benchmarks/ik.md", maps_dir=None, objects_dir=None) -> dict:
   import jax
   from second_grasp_jax.ik import kinematics, metrics, mink_peer, solver
-  with tempfile.TemporaryDirectory() as tmp:
-    names, meshes, masks, source = _objects(n_objects, seed, pathlib.Path(tmp))
-  maps = _maps(meshes, masks, seed)
+  if maps_dir:
+    meshes, maps, source = _given_maps(maps_dir, objects_dir, n_objects)
+    map_source = f"SGCR contact maps from {maps_dir}"
+  else:
+    with tempfile.TemporaryDirectory() as tmp:
+      names, meshes, masks, source = _objects(n_objects, seed, pathlib.Path(tmp))
+    maps = _maps(meshes, masks, seed)
+    map_source = ("region sampler on one labelled part per object "
+                  f"(ik.regions.region_map, N = {N_POINTS})")
   P, N, V = maps["points"], maps["normals"], maps["valid"]
   m = len(meshes)
   dev = jax.devices()[0]
   on_gpu = dev.platform == "gpu"
   results = {"objects": m, "object_source": source,
-             "maps": "region sampler on one labelled part per object "
-                     f"(ik.regions.region_map, N = {N_POINTS})",
+             "maps": map_source,
              "device": f"{dev.platform}: {dev.device_kind}", "cpu": _cpu_model(),
              "jax": jax.__version__}
   print(f"{m} objects from {source}; device {results['device']}; CPU {results['cpu']}")
@@ -258,13 +281,17 @@ def main(argv=None) -> int:
   p.add_argument("--batch", type=int, default=None,
                  help="throughput batch (default 4096 CPU, 65536 GPU)")
   p.add_argument("--seed", type=int, default=0)
+  p.add_argument("--maps", default=None,
+                 help="use this folder's contact_maps.npz (first --objects rows)")
+  p.add_argument("--objects-dir", default=None,
+                 help="objects folder (manifest.json) the --maps rows refer to")
   p.add_argument("--json", default="docs/results/ik.json")
   p.add_argument("--md", default="docs/benchmarks/ik.md")
   a = p.parse_args(argv)
   n = a.objects or (20 if a.quick else 100)
   run(n_objects=n, quick=a.quick, seed=a.seed,
       mink_rows=a.mink_rows or (10 if a.quick else 30), throughput_batch=a.batch,
-      out_json=a.json, out_md=a.md)
+      out_json=a.json, out_md=a.md, maps_dir=a.maps, objects_dir=a.objects_dir)
   return 0
 
 

@@ -166,8 +166,10 @@ def _cpu_smoke(d: dict[str, Any]) -> None:
                       value_hidden_layer_sizes=(64, 64))
   d["train"].update(num_checkpoints=2)
   d["eval"].update(seeds=(0,), episodes_per_object=1, max_envs=8,
-                   num_videos=1, video_size=(120, 160))
+                   num_videos=1, video_size=(240, 320))
   d["ablate"].update(num_timesteps=512)
+  if "batch_size" in d["ik"]:  # a few dozen rows: do not pad them to 1024
+    d["ik"]["batch_size"] = 32
 
 
 def _gpu(d: dict[str, Any]) -> None:

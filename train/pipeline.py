@@ -212,8 +212,8 @@ def select_contact_points(maps_path: io.PathLike, which: str) -> None:
 def _ik(ctx: Context) -> None:
   from second_grasp_jax.ik import pipeline as ik_pipeline
   cfg = cfglib.apply_overrides(ik_pipeline.default_config(), _flat(ctx.cfg.ik))
-  ik_pipeline.run(ctx.dirs["objects"], ctx.dirs["contact"], ctx.dirs["ik"],
-                  cfg, hand=ctx.cfg.hand)
+  ik_pipeline.run_ik(ctx.dirs["contact"], ctx.cfg.hand, out_dir=ctx.dirs["ik"],
+                     cfg=cfg)
 
 
 def _train(ctx: Context) -> None:

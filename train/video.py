@@ -83,7 +83,7 @@ def _frames_gl(model, qpos: np.ndarray, h: int, w: int) -> list[np.ndarray]:
   renderer = mujoco.Renderer(model, h, w)
   cam = mujoco.MjvCamera()
   cam.lookat[:] = (0.0, 0.0, 0.75)
-  cam.distance, cam.azimuth, cam.elevation = 0.9, 135.0, -25.0
+  cam.distance, cam.azimuth, cam.elevation = 0.75, 135.0, -25.0
   frames = []
   try:
     for q in qpos:

@@ -163,3 +163,31 @@ def test_success_event_turns_a_sticky_flag_into_a_rate():
     events.append(float(state.metrics["success_event"]))
   assert events == [0.0, 1.0, 0.0, 0.0, 1.0]
   assert ppo.with_success_event(StandInGraspEnv(), "nope").__class__ is StandInGraspEnv
+
+
+def test_evaluate_writes_reports_per_split_category_and_intent(killed_and_resumed, tmp_path):
+  from second_grasp_jax import io
+  from second_grasp_jax.train import evaluate
+  cfg, env, out, _, _, _ = killed_and_resumed
+  cats = {0: "mug", 1: "mug", 2: "bottle", 3: "kettle"}
+
+  def make_env(split):
+    if split == "test_unseen":
+      raise ValueError("no objects in this split")
+    return env
+
+  rep = evaluate.evaluate(out / "policy", make_env, cfg, tmp_path, num_episodes=12,
+                          categories=cats, intents={(0, 1): "handle"})
+  assert set(rep["splits"]) == {"train", "test_seen"}
+  assert rep["skipped"][0]["split"] == "test_unseen"
+  overall = rep["splits"]["train"]["overall"]
+  assert overall["episodes"] == 12 * len(cfg.eval.seeds)
+  episodes = io.read_npz(tmp_path / "episodes_train.npz")
+  assert episodes["success"].shape == (overall["episodes"],)
+  assert overall["gsr"]["value"] == pytest.approx(episodes["success"].mean())
+  per_cat = rep["splits"]["train"]["per_category"]
+  assert sum(c["episodes"] for c in per_cat.values()) == overall["episodes"]
+  assert set(per_cat) <= {"mug", "bottle", "kettle"}
+  md = (tmp_path / "eval.md").read_text()
+  assert "| train |" in md and "per category" in md
+  assert io.read_json(tmp_path / "eval.json")["splits"]["train"]["overall"]["episodes"] == 12

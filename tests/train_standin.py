@@ -43,8 +43,9 @@ class StandInGraspEnv(base.Env):
     return {"state": state, "privileged_state": priv}
 
   def reset(self, rng):
-    k1, k2, k3 = jax.random.split(rng, 3)
+    k1, k2, k3, k4 = jax.random.split(rng, 4)
     obj_index = jax.random.randint(k3, (), 0, self.n_objects)
+    intent_index = jax.random.randint(k4, (), 0, 2)
     ps = {
         "hand": jax.random.uniform(k1, (3,), minval=-0.3, maxval=0.3) + jnp.array([0, 0, 0.3]),
         "joints": jnp.zeros(self.n_joints),
@@ -59,7 +60,7 @@ class StandInGraspEnv(base.Env):
                "success": jnp.zeros(()), "goal_dist": jnp.zeros(()),
                "sad": jnp.zeros(())}
     info = {"joint_pos": ps["joints"], "object_index": obj_index,
-            "intent_index": jnp.zeros((), jnp.int32)}
+            "intent_index": intent_index}
     return base.State(pipeline_state=ps, obs=self._obs(ps), reward=jnp.zeros(()),
                       done=jnp.zeros(()), metrics=metrics, info=info)
 

@@ -3,6 +3,7 @@
     python -m second_grasp_jax.envs.bench                  # 1,024 / 4,096 / 16,384 worlds
     python -m second_grasp_jax.envs.bench --quick          # small CPU run
     python -m second_grasp_jax.envs.bench --worlds 64 --steps 20 --impl jax
+    python -m second_grasp_jax.envs.bench --worlds 16384 --merge   # one count per call
 
 Each world count builds the Brax-wrapped env (vmap + episode bookkeeping +
 auto-reset, exactly what PPO runs) over a synthetic bank of `--objects` distinct
@@ -175,6 +176,9 @@ def main(argv=None) -> int:
                       help="CPU-sized run: 16 worlds, 5 steps, 16 objects")
   parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                       help="env config override (repeatable)")
+  parser.add_argument("--merge", action="store_true",
+                      help="merge into an existing --out-json of the same machine, "
+                      "impl, env and --steps (run world counts as separate calls)")
   parser.add_argument("--out-json", default="docs/results/env.json")
   parser.add_argument("--out-md", default="docs/benchmarks/env.md")
   args = parser.parse_args(argv)
@@ -211,7 +215,23 @@ def main(argv=None) -> int:
       "lift": lift_report["results"], "playground": pg,
       "config": cfg,
   }
-  io.write_json(pathlib.Path(args.out_json), report)
+  out_json = pathlib.Path(args.out_json)
+  if args.merge and out_json.exists():  # keep world counts measured earlier
+    try:
+      old = json.loads(out_json.read_text())
+    except (OSError, ValueError):
+      old = {}
+    if all(old.get(k) == report[k] for k in ("machine", "impl", "env", "steps")):
+      report["lift"] = {**old.get("lift", {}), **report["lift"]}
+      report["lift"] = dict(sorted(report["lift"].items(), key=lambda kv: int(kv[0])))
+      report["control_steps_per_s"] = {n: s["steps_per_s"]
+                                       for n, s in report["lift"].items()}
+      report["distinct_objects"] = max(s["distinct_objects"]
+                                       for s in report["lift"].values())
+      if not pg.get("ok") and old.get("playground", {}).get("ok"):
+        report["playground"] = old["playground"]
+        report["playground_leap_steps_per_s"] = old["playground_leap_steps_per_s"]
+  io.write_json(out_json, report)
   io.write_text(pathlib.Path(args.out_md), _markdown(report))
   print(json.dumps({k: report[k] for k in ("gpu", "control_steps_per_s",
                                            "distinct_objects",

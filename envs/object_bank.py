@@ -326,7 +326,7 @@ def synthetic(num_objects: int, max_boxes: int, nq_hand: int, num_fingers: int,
 
   Even rows are stacks of 1..P boxes, odd rows "capsules" (bars of 1..P boxes
   along x). Box half-sizes 1.5-4 cm, objects at most 16 cm long; contact points on the top of box 0; the
-  pseudo pose is zeros with the wrist 10 cm above the object.
+  pseudo pose is the open hand palm-down (rx = pi) 10 cm above the object.
   """
   rng = np.random.default_rng(seed)
   rows = []
@@ -349,7 +349,7 @@ def synthetic(num_objects: int, max_boxes: int, nq_hand: int, num_fingers: int,
     valid = np.ones(num_points)
     valid[num_points // 2 + int(rng.integers(0, num_points // 2)):] = 0
     h = np.zeros(nq_hand)
-    h[2] = 0.1
+    h[2], h[3] = 0.1, np.pi  # palm down, 10 cm above the object origin
     targets = np.repeat(top[None], num_fingers, 0)
     rows.append(make_row(f"synthetic_{k}", dict(box_center=center, box_quat=quat,
                                                box_half=half), pts, valid, h,

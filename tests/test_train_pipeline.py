@@ -196,7 +196,7 @@ def test_report_reads_a_run_and_writes_the_results_schema(tmp_path):
   assert got["gpu"] == "H100"
   assert got["minutes_to_gsr90"] == 2.0 and got["minutes_to_gsr95"] == 3.0
   assert got["env_steps_per_s"] == 1002.0  # median without the compile epoch
-  assert got["final"]["train"] == {"gsr": 0.99}
+  assert got["final"]["train"]["gsr"] == 0.99
   assert got["final"]["seen"]["msad_cm"] == 2.5 and got["final"]["unseen"]["gsr"] == 0.9
   saved = io.read_json(out_json)
   assert "bench" in saved and "stale" not in saved

@@ -221,6 +221,21 @@ def with_success_event(env, key: str):
   return SuccessEventEnv(env, key) if key in shapes.metrics else env
 
 
+def hardware() -> str:
+  """GPU name, or the CPU model on a CPU-only machine."""
+  dev = jax.devices()[0]
+  if dev.platform != "cpu":
+    return f"{dev.device_kind} ({dev.platform})"
+  try:
+    with open("/proc/cpuinfo") as f:
+      for line in f:
+        if line.startswith("model name"):
+          return f"CPU: {line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
+  except OSError:
+    pass
+  return f"CPU ({os.cpu_count()} cores)"
+
+
 @dataclasses.dataclass
 class TrainResult:
   params: Any  # (normalizer_params, policy_params, value_params)
@@ -457,6 +472,7 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
                        extra={"fingerprint": fingerprint, "git_revision": git_rev,
                               "num_steps": total,
                               "device": jax.devices()[0].device_kind,
+                              "hardware": hardware(),
                               "num_devices": n_dev})
   metrics = {k: float(np.mean(np.asarray(v))) for k, v in (metrics or {}).items()
              if np.asarray(v).size}

@@ -44,6 +44,22 @@ def steps_per_second(records: list[dict]) -> float | None:
   return round(statistics.median(sps), 1) if sps else None
 
 
+def _local_hardware(device: str | None) -> str | None:
+  """For exports older than the `hardware` field: CPU runs are reported where
+  they ran (this machine); a GPU name stays as recorded."""
+  if device != "cpu":
+    return device
+  import os
+  try:
+    with open("/proc/cpuinfo") as f:
+      for line in f:
+        if line.startswith("model name"):
+          return f"CPU: {line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
+  except OSError:
+    pass
+  return "cpu"
+
+
 def _value(split: dict | None, key: str):
   if split is None:
     return None
@@ -78,7 +94,8 @@ def summarize_run(run_dir: io.PathLike) -> dict[str, Any]:
       "minutes_to_gsr95": minutes_to(records, 0.95),
       "env_steps_per_s": steps_per_second(records),
       "train_minutes_total": round(total_time / 60.0, 2) if total_time else None,
-      "final": {"train": {"gsr": final("train")["gsr"]},
+      "hardware": meta.get("hardware") or _local_hardware(meta.get("device")),
+      "final": {"train": final("train"),
                 "seen": final("test_seen"), "unseen": final("test_unseen")},
       "success_rule": "object within 5 cm of the goal for 20 consecutive steps "
                       "(gsr_latched: any single step)",
@@ -93,8 +110,9 @@ def markdown(summary: dict[str, Any], bench: dict[str, Any] | None) -> str:
   s = summary
   lines = ["# Training (Brax PPO teacher)\n",
            f"Run `{s['run_dir']}` (config `{s['config']}`, git {s['git_revision']}), "
-           f"device: {s['gpu']} x {s['num_devices']}. Numbers produced by "
-           "`python -m second_grasp_jax.train.report` from the run's logs.\n",
+           f"device: {s.get('hardware') or s['gpu']} x {s['num_devices']}. Numbers "
+           "produced by `python -m second_grasp_jax.train.report` from the run's "
+           "logs.\n", *([s["note"] + "\n"] if s.get("note") else []),
            "| metric | value |", "|---|---|",
            f"| env steps trained | {s['env_steps']} |",
            f"| env steps / s (PPO incl. learning, median epoch) | {_fmt(s['env_steps_per_s'], digits=0)} |",
@@ -137,8 +155,11 @@ def markdown_bench_only(bench: dict[str, Any]) -> str:
                    + _bench_lines(bench)) + "\n"
 
 
-def write(run_dir: io.PathLike, out_json: io.PathLike, out_md: io.PathLike) -> dict:
+def write(run_dir: io.PathLike, out_json: io.PathLike, out_md: io.PathLike,
+          note: str = "") -> dict:
   summary = summarize_run(run_dir)
+  if note:
+    summary["note"] = note
   out_json = pathlib.Path(out_json)
   old = io.read_json(out_json) if out_json.exists() else {}
   merged = {**{k: v for k, v in old.items() if k == "bench"}, **summary}
@@ -152,8 +173,10 @@ def main(argv=None) -> int:
   p.add_argument("run_dir")
   p.add_argument("--out-json", default="docs/results/train.json")
   p.add_argument("--out-md", default="docs/benchmarks/train.md")
+  p.add_argument("--note", default="", help="a sentence for the Markdown (e.g. "
+                 "the measured `time make train`)")
   args = p.parse_args(argv)
-  out = write(args.run_dir, args.out_json, args.out_md)
+  out = write(args.run_dir, args.out_json, args.out_md, note=args.note)
   print(io.read_json(args.out_json) if out else "")
   return 0
 

@@ -89,7 +89,8 @@ def bench_lift(args) -> dict:
 
   cfg = lift.default_config(args.env)
   cfg = config_lib.apply_overrides(cfg, {"impl": args.impl,
-                                         "data.synthetic_objects": args.objects})
+                                         "data.synthetic_objects": args.objects,
+                                         "warp.max_worlds": max(args.worlds)})
   cfg = config_lib.apply_overrides(cfg, args.set)
   env = envs.load(args.env, config=cfg)
   results, distinct = {}, 0

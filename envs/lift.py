@@ -69,6 +69,9 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
   return config_lib.locked(dict(
       hand=HAND_FOR_ENV[name],
       impl="jax",                 # "jax" (CPU/GPU) or "warp" (MuJoCo Warp, GPU)
+      # MuJoCo Warp allocates contacts for all worlds at once (naconmax =
+      # contacts_per_world * max_worlds) and constraints per world (njmax).
+      warp=dict(max_worlds=16384, contacts_per_world=48, njmax=192),
       ctrl_dt=1.0 / 60.0,         # 60 Hz control, as the peers
       sim_dt=1.0 / 120.0,         # 2 substeps per control step, as the peers
       episode_length=200,
@@ -138,6 +141,9 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
     bad("hand", f"not one of {hand_lib.HAND_NAMES}")
   if cfg.impl not in ("jax", "warp"):
     bad("impl", "must be 'jax' or 'warp'")
+  for key in ("warp.max_worlds", "warp.contacts_per_world", "warp.njmax"):
+    if not cfg_get(key) >= 1:
+      bad(key, "must be >= 1")
   for key in ("ctrl_dt", "sim_dt"):
     if not cfg_get(key) > 0:
       bad(key, "must be > 0")
@@ -363,7 +369,16 @@ class LiftEnv:
     self._action_scale = jnp.asarray(scale, jnp.float32)
     # action index -> actuator id (wrist 6, then fingers)
     self._action_to_ctrl = np.concatenate([idx.wrist_ctrl, idx.finger_ctrl])
-    self._data0 = mjx.make_data(self._mjx_model)
+    self._data0 = self._make_data()
+
+  def _make_data(self) -> mjx.Data:
+    cfg = self._config
+    if cfg.impl == "warp":
+      return mjx.make_data(
+          self._mj_model, impl="warp",
+          naconmax=cfg.warp.contacts_per_world * cfg.warp.max_worlds,
+          njmax=cfg.warp.njmax)
+    return mjx.make_data(self._mjx_model)
 
   # --------------------------------------------------------------------------
   # Per-world model.

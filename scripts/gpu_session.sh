@@ -28,6 +28,12 @@ setup() {
            --target /tmp/site /root/wc/warp_lang-*.whl \
       && touch /tmp/site/.warp
   fi
+  # Other wheels that travelled with the chunks (embreex, coacd).
+  extra=$(ls /root/wc/*.whl 2>/dev/null | grep -v warp_lang || true)
+  if [ -n "$extra" ] && [ ! -f /tmp/site/.extra ]; then
+    python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \
+      --target /tmp/site $extra && touch /tmp/site/.extra
+  fi
   # The stage folders are installed as subpackages of second_grasp_jax; without a
   # build backend on that machine, lay the package out by copying.
   rm -rf /tmp/sgj && mkdir -p /tmp/sgj

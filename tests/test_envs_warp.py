@@ -1,0 +1,44 @@
+"""impl="warp" (MuJoCo Warp through MJX) agrees with impl="jax" on the lift env.
+
+MuJoCo Warp also runs on the CPU, slowly; this test runs where `warp-lang` is
+installed (`pip install -e '.[warp]'`) and is skipped elsewhere (CI).
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+pytest.importorskip("warp")
+
+from second_grasp_jax import envs  # pylint: disable=g-import-not-at-top
+
+ROWS = np.array([0, 1, 2], np.int32)
+
+
+def _rollout(impl: str, steps: int = 30):
+  env = envs.load("ShadowLift", config_overrides={
+      "impl": impl, "data.synthetic_objects": 3, "warp.max_worlds": len(ROWS)})
+  keys = jax.random.split(jax.random.PRNGKey(0), len(ROWS))
+  state = jax.jit(jax.vmap(env.reset_with_object))(keys, jnp.asarray(ROWS))
+  step = jax.jit(jax.vmap(env.step))
+  action = jnp.zeros((len(ROWS), env.action_size))
+  for _ in range(steps):
+    state = step(state, action)
+  return env, state
+
+
+def test_warp_matches_jax_per_world_objects():
+  env, s_jax = _rollout("jax")
+  _, s_warp = _rollout("warp")
+  z = env.index.object_qpos + 2
+  z_jax = np.asarray(s_jax.data.qpos[:, z])
+  z_warp = np.asarray(s_warp.data.qpos[:, z])
+  # Each world settles its own object on the table (different heights), and the
+  # two implementations agree on where.
+  assert np.ptp(z_jax) > 1e-3
+  np.testing.assert_allclose(z_warp, z_jax, atol=5e-3)
+  assert np.isfinite(np.asarray(s_warp.obs["state"])).all()
+  assert float(jnp.sum(s_warp.metrics["nan_resets"])) == 0.0
+  np.testing.assert_allclose(np.asarray(s_warp.metrics["reward/approach"]),
+                             np.asarray(s_jax.metrics["reward/approach"]), atol=0.05)

@@ -363,6 +363,17 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
         videos_left -= 1
       except Exception as e:  # a missing GL backend must not lose the metrics
         warn(f"eval: video for {split!r} failed: {e}")
-  io.write_json(out_dir / "eval.json", report)
   io.write_text(out_dir / "eval.md", markdown_table(report))
+  report = nan_to_none(report)  # strict JSON: NaN (no successes) -> null
+  io.write_json(out_dir / "eval.json", report)
   return report
+
+
+def nan_to_none(x):
+  if isinstance(x, float) and math.isnan(x):
+    return None
+  if isinstance(x, dict):
+    return {k: nan_to_none(v) for k, v in x.items()}
+  if isinstance(x, (list, tuple)):
+    return [nan_to_none(v) for v in x]
+  return x

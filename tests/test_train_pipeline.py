@@ -166,7 +166,7 @@ def test_ablation_runs_each_variant_and_writes_the_table(tmp_path):
   cfg = config.default_config("cpu-smoke")
   md = ablate.run(cfg, tmp_path, stage_fns={**fake.fns(), "eval": fake_eval})
   lines = [l for l in md.splitlines() if l.startswith("| ")][1:]
-  assert [l.split("|")[1].strip() for l in lines] == list(cfg.ablate.variants)
+  assert [l.split("|")[1].strip() for l in lines] == list(cfg.ablate.order)
   assert "| task_only | ✗ | ✗ | ✗ | 50.00 |" in md
   assert "| sgcr | ✓ | ✓ | ✓ | 80.00 |" in md
   assert (tmp_path / "eval" / "ablation.md").exists()

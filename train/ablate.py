@@ -68,8 +68,12 @@ def run(cfg: cfglib.ConfigDict, run_dir: io.PathLike,
   from second_grasp_jax.progress import warn
   from second_grasp_jax.train import pipeline
   run_dir = pathlib.Path(run_dir)
-  rows, done_dirs = [], [run_dir]
-  for name in variants or list(cfg.ablate.variants):
+  rows = []
+  # Reuse the main run's stage folders and every variant's from earlier runs.
+  done_dirs = [run_dir] + sorted(p for p in (run_dir / "ablate").glob("*") if p.is_dir())
+  order = [n for n in cfg.ablate.order if n in cfg.ablate.variants]
+  order += sorted(n for n in cfg.ablate.variants if n not in order)
+  for name in variants or order:
     vcfg = variant_config(cfg, name)
     vdir = run_dir / "ablate" / name
     row = {"name": name, "marks": marks(vcfg), "run_dir": str(vdir)}

@@ -148,6 +148,8 @@ def _base() -> dict[str, Any]:
               "contact_map": ("guidance.contact_points=valid_semantic",),
               "sgcr": (),
           },
+          # Row order of the table (the paper's); variants not listed follow.
+          "order": ("task_only", "pseudo_pose", "contact_map", "sgcr"),
           "num_timesteps": 0,  # 0: the preset's ppo.num_timesteps
       },
   }

@@ -112,12 +112,45 @@ def bench_lift(args) -> dict:
               config=cfg.to_dict(), devices=[str(d) for d in jax.devices()])
 
 
-def bench_playground(num_worlds: int, num_steps: int) -> dict:
-  """MuJoCo Playground's LeapCubeReorient, timed the same way (guarded)."""
+# The LEAP meshes playground 0.2.0 reads from mujoco_menagerie (cloned from the
+# network at run time). All of them are visual-only (class "visual": contype 0,
+# conaffinity 0, density 0), so small stand-in meshes leave the physics, and
+# so the timing, unchanged.
+_LEAP_VISUAL_MESHES = ("palm_right", "base", "proximal", "medial", "distal", "tip",
+                       "thumb_base", "thumb_proximal", "thumb_distal", "thumb_tip")
+_STANDIN_OBJ = ("v 0 0 0\nv 0.01 0 0\nv 0 0.01 0\nv 0 0 0.01\n"
+                "f 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n")
+
+
+def _use_menagerie_standins(mjx_env) -> str:
+  """Points playground at stand-in LEAP visual meshes when menagerie is absent."""
+  if mjx_env.MENAGERIE_PATH.exists():
+    return "menagerie"
+  import tempfile  # pylint: disable=g-import-not-at-top
+  root = pathlib.Path(tempfile.mkdtemp(prefix="menagerie_standins_"))
+  assets = root / "leap_hand" / "assets"
+  assets.mkdir(parents=True)
+  for name in _LEAP_VISUAL_MESHES:
+    (assets / f"{name}.obj").write_text(_STANDIN_OBJ)
+  mjx_env.MENAGERIE_PATH = type(mjx_env.MENAGERIE_PATH)(root)
+  return "stand-in visual meshes (physics unchanged)"
+
+
+def bench_playground(num_worlds: int, num_steps: int, impl: str = "jax") -> dict:
+  """MuJoCo Playground's LeapCubeReorient, timed the same way (guarded).
+
+  Runs with the same MJX `impl` as our env; for warp, contacts are allocated for
+  `num_worlds` worlds (Playground's own 30 per world).
+  """
   try:
+    from mujoco_playground._src import mjx_env  # pylint: disable=g-import-not-at-top
     from mujoco_playground._src import wrapper as pg_wrapper  # pylint: disable=g-import-not-at-top
     from mujoco_playground._src.manipulation.leap_hand import reorient  # pylint: disable=g-import-not-at-top
-    env = reorient.CubeReorient()
+    from second_grasp_jax import compat  # pylint: disable=g-import-not-at-top
+    compat.install_legacy_clip()  # playground 0.2.0 calls jnp.clip(a_max=...)
+    meshes = _use_menagerie_standins(mjx_env)
+    env = reorient.CubeReorient(config_overrides={
+        "impl": impl, "naconmax": 30 * num_worlds})
     wrapped = pg_wrapper.wrap_for_brax_training(
         env, episode_length=env._config.episode_length)  # pylint: disable=protected-access
     stats, _ = _time_rollout(wrapped.reset, wrapped.step, num_worlds, num_steps,
@@ -126,7 +159,8 @@ def bench_playground(num_worlds: int, num_steps: int) -> dict:
     stats["sim_dt"] = float(env._config.sim_dt)  # pylint: disable=protected-access
     print(f"playground LeapCubeReorient worlds={num_worlds}: "
           f"{stats['steps_per_s']:,.0f} control steps/s", flush=True)
-    return {"ok": True, "results": {str(num_worlds): stats}}
+    return {"ok": True, "results": {str(num_worlds): stats}, "leap_meshes": meshes,
+            "impl": impl}
   except Exception as e:  # pylint: disable=broad-except
     msg = f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
     print(f"playground LeapCubeReorient not run: {msg}", flush=True)
@@ -191,7 +225,7 @@ def main(argv=None) -> int:
 
   lift_report = bench_lift(args)
   pg = ({"ok": False, "error": "skipped (--no-playground)"} if args.no_playground
-        else bench_playground(args.playground_worlds, args.steps))
+        else bench_playground(args.playground_worlds, args.steps, args.impl))
   cfg = lift_report["config"]
   gpu = next((d.device_kind for d in jax.devices() if d.platform == "gpu"), None)
   report = {

@@ -32,3 +32,21 @@ def install() -> None:
   """Defines missing JAX APIs that pinned dependencies still call. Idempotent."""
   if not hasattr(jax, "device_put_replicated"):
     jax.device_put_replicated = _device_put_replicated
+
+
+def install_legacy_clip() -> None:
+  """Lets `jnp.clip` take the `a_min`/`a_max` keywords that jax 0.10 removed.
+
+  MuJoCo Playground 0.2.0 (the peer in `make bench-env`) still passes them. Only
+  the benchmark installs this; our own code uses `min`/`max`. Idempotent.
+  """
+  if getattr(jnp.clip, "_second_grasp_legacy", False):
+    return
+  clip = jnp.clip
+
+  def legacy_clip(x, min=None, max=None, *, a_min=None, a_max=None, **kw):  # pylint: disable=redefined-builtin
+    return clip(x, a_min if min is None else min, a_max if max is None else max,
+                **kw)
+
+  legacy_clip._second_grasp_legacy = True  # pylint: disable=protected-access
+  jnp.clip = legacy_clip

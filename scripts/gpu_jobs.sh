@@ -12,7 +12,7 @@ case "$job" in
     for w in "$@"; do
       log "env impl=$impl worlds=$w"
       timeout ${ENV_S:-200} python3 -m second_grasp_jax.envs.bench --impl "$impl" --worlds "$w" \
-        $PG --merge --out-json "$OUT/env_$impl.json" --out-md "$OUT/env_$impl.md" \
+        ${PG:---no-playground} --merge --out-json "$OUT/env_$impl.json" --out-md "$OUT/env_$impl.md" \
         2>&1 | grep -v '^Module' | tail -15
     done ;;
   ik)

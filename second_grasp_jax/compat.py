@@ -3,7 +3,7 @@
 brax 0.14.2 calls `jax.device_put_replicated`, which jax 0.10 removed. `install()`
 defines it (stack the leaves along a new leading device axis, then shard that axis
 over the given devices) when it is absent. Call it before `brax.training` runs;
-`second_grasp_jax.train` does so on import.
+`second_grasp_jax.train.ppo` and the env wrappers do.
 """
 
 import jax
@@ -16,14 +16,14 @@ def _device_put_replicated(x, devices):
   devices = list(devices)
   n = len(devices)
 
+  # The same sharding as the outputs of brax's pmapped step (axis "i"), also for
+  # one device: any other sharding makes the second epoch recompile the step.
+  sharding = jax.sharding.NamedSharding(jax.sharding.Mesh(np.array(devices), ("i",)),
+                                        jax.sharding.PartitionSpec("i"))
+
   def stack(leaf):
     leaf = jnp.asarray(leaf)
-    stacked = jnp.broadcast_to(leaf[None], (n,) + leaf.shape)
-    if n == 1:
-      return jax.device_put(stacked, devices[0])
-    mesh = jax.sharding.Mesh(np.array(devices), ("d",))
-    spec = jax.sharding.PartitionSpec("d")
-    return jax.device_put(stacked, jax.sharding.NamedSharding(mesh, spec))
+    return jax.device_put(jnp.broadcast_to(leaf[None], (n,) + leaf.shape), sharding)
 
   return jax.tree_util.tree_map(stack, x)
 

@@ -42,33 +42,7 @@ from second_grasp_jax import io
 from second_grasp_jax.progress import warn
 from second_grasp_jax.train import checkpoint
 
-compat.install()
-
-
-def _replicate_like_pmap(x, devices):
-  """`jax.device_put_replicated` onto the sharding Brax's pmap outputs have.
-
-  Brax's pmap (axis "i") returns NamedSharding(Mesh(devices, ("i",)), P("i"));
-  an input placed any other way (compat's shim: one device, or axis "d") makes
-  the SECOND training epoch compile the whole PPO step again (measured: minutes
-  with MJX on a CPU). Placing the training state like the outputs from the start
-  keeps it at one compile.
-  """
-  devices = list(devices)
-  mesh = jax.sharding.Mesh(np.array(devices), ("i",))
-  sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("i"))
-
-  def put(leaf):
-    leaf = jnp.asarray(leaf)
-    return jax.device_put(jnp.broadcast_to(leaf[None], (len(devices),) + leaf.shape),
-                          sharding)
-
-  return jax.tree_util.tree_map(put, x)
-
-
-if getattr(jax, "device_put_replicated", None) is getattr(
-    compat, "_device_put_replicated", object()):
-  jax.device_put_replicated = _replicate_like_pmap
+compat.install()  # jax.device_put_replicated, with the sharding pmap outputs have
 
 from brax.training.acme import running_statistics  # noqa: E402
 from brax.training.acme import specs  # noqa: E402

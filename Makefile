@@ -13,14 +13,15 @@ ARGS ?=
 PYTEST_ARGS ?=
 
 .PHONY: help venv test train eval objects render contact ik ablate \
-        bench bench-objects bench-render bench-contact bench-ik bench-env clean
+        bench bench-objects bench-render bench-contact bench-ik bench-env bench-train report clean
 
 help:
 	@echo "make train    # whole pipeline (objects, renders, contact maps, IK, PPO, eval) on CONFIG=$(CONFIG)"
 	@echo "make eval     # evaluate the exported policy of RUN_DIR (OBJECTS=DIR for your meshes)"
 	@echo "make test     # unit tests"
 	@echo "make objects render contact ik   # one stage (cached)"
-	@echo "make bench    # all benchmarks (bench-objects bench-contact bench-ik bench-env)"
+	@echo "make bench    # all benchmarks (bench-objects bench-render bench-contact bench-ik bench-env bench-train)"
+	@echo "make report   # docs/results/train.json + docs/benchmarks/train.md from RUN_DIR's logs"
 	@echo "make ablate   # the paper's ablation table"
 
 $(STAMP): pyproject.toml
@@ -46,7 +47,7 @@ objects render contact ik: $(STAMP)
 ablate: $(STAMP)
 	$(CLI) ablate --config $(CONFIG) --run-dir $(RUN_DIR) $(ARGS)
 
-bench: bench-objects bench-render bench-contact bench-ik bench-env
+bench: bench-objects bench-render bench-contact bench-ik bench-env bench-train
 
 bench-objects: $(STAMP)
 	$(PY) -m second_grasp_jax.objects.bench $(ARGS)
@@ -62,6 +63,12 @@ bench-ik: $(STAMP)
 
 bench-env: $(STAMP)
 	$(PY) -m second_grasp_jax.envs.bench $(ARGS)
+
+bench-train: $(STAMP)
+	$(PY) -m second_grasp_jax.train.bench $(ARGS)
+
+report: $(STAMP)
+	$(PY) -m second_grasp_jax.train.report $(RUN_DIR) $(ARGS)
 
 clean:
 	rm -rf runs .pytest_cache

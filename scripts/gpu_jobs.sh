@@ -16,11 +16,14 @@ case "$job" in
         2>&1 | grep -v '^Module' | tail -15
     done ;;
   ik)
-    log ik; timeout 400 python3 -m second_grasp_jax.ik.bench --json "$OUT/ik.json" --md "$OUT/ik.md" "$@" \
+    log ik; timeout "${IK_S:-300}" python3 -m second_grasp_jax.ik.bench --json "$OUT/ik.json" --md "$OUT/ik.md" "$@" \
       2>&1 | tail -30 ;;
   contact)
     log contact; timeout 400 python3 -m second_grasp_jax.contact.bench --out "$OUT/contact.json" \
       --md "$OUT/contact.md" "$@" 2>&1 | tail -30 ;;
+  trainbench)  # PPO env steps/s including learning, synthetic objects
+    log trainbench; timeout "${TB_S:-200}" python3 -m second_grasp_jax.train.bench \
+      --out-json "$OUT/train_bench.json" --out-md "$OUT/train_bench.md" "$@" 2>&1 | tail -20 ;;
   train)
     log train; timeout "${TRAIN_S:-480}" python3 -m second_grasp_jax.cli pipeline --config gpu \
       --run-dir runs/gpu "$@" 2>&1 | tr '\r' '\n' | grep -v '^Module' | tail -60

@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import functools
 import pathlib
-import platform
 import sys
 import time
 
@@ -33,14 +32,7 @@ import numpy as np
 REPO = pathlib.Path(__file__).resolve().parent.parent
 
 
-def _cpu_model() -> str:
-  try:
-    for line in open("/proc/cpuinfo", encoding="utf-8"):
-      if line.startswith("model name"):
-        return line.split(":", 1)[1].strip()
-  except OSError:
-    pass
-  return platform.processor() or platform.machine()
+from second_grasp_jax.hardware import cpu_model as _cpu_model  # pylint: disable=g-import-not-at-top
 
 
 def _device_name() -> str:

@@ -26,14 +26,7 @@ import numpy as np
 REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
-def _cpu_model() -> str:
-  try:
-    for line in open("/proc/cpuinfo"):
-      if line.startswith("model name"):
-        return line.split(":", 1)[1].strip()
-  except OSError:
-    pass
-  return platform.processor() or "unknown"
+from second_grasp_jax.hardware import cpu_model as _cpu_model  # pylint: disable=g-import-not-at-top
 
 
 def _hardware() -> dict:

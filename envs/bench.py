@@ -22,19 +22,11 @@ import datetime
 import json
 import os
 import pathlib
-import platform
 import sys
 import time
 
 
-def _cpu_model() -> str:
-  try:
-    for line in open("/proc/cpuinfo"):
-      if line.startswith("model name"):
-        return line.split(":", 1)[1].strip()
-  except OSError:
-    pass
-  return platform.processor() or "unknown"
+from second_grasp_jax.hardware import cpu_model as _cpu_model  # pylint: disable=g-import-not-at-top
 
 
 def _time_rollout(reset, step, num_worlds: int, num_steps: int, action_size: int,

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
-import platform
 import tempfile
 import time
 
@@ -32,14 +31,7 @@ HANDS = ("shadow", "allegro")
 N_POINTS = 512
 
 
-def _cpu_model() -> str:
-  try:
-    for line in open("/proc/cpuinfo"):
-      if line.startswith("model name"):
-        return line.split(":", 1)[1].strip()
-  except OSError:
-    pass
-  return platform.processor() or "unknown"
+from second_grasp_jax.hardware import cpu_model as _cpu_model  # pylint: disable=g-import-not-at-top
 
 
 def _objects(n: int, seed: int, work: pathlib.Path):

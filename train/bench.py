@@ -71,15 +71,8 @@ def main(argv=None) -> int:
   dev = jax.devices()[0]
   device = f"{dev.platform}: {dev.device_kind} x {jax.local_device_count()}"
   if dev.platform == "cpu":
-    import platform
-    device += f" ({platform.processor() or platform.machine()})"
-    try:
-      for line in open("/proc/cpuinfo"):
-        if line.startswith("model name"):
-          device = f"cpu: {line.split(':', 1)[1].strip()} x {jax.local_device_count()}"
-          break
-    except OSError:
-      pass
+    from second_grasp_jax.hardware import cpu_model  # pylint: disable=g-import-not-at-top
+    device = f"cpu: {cpu_model()} x {jax.local_device_count()}"
   rows = []
   print(f"device: {device}")
   print("| num_envs | env steps / s | compile + first epoch (s) |")

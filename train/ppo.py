@@ -200,14 +200,8 @@ def hardware() -> str:
   dev = jax.devices()[0]
   if dev.platform != "cpu":
     return f"{dev.device_kind} ({dev.platform})"
-  try:
-    with open("/proc/cpuinfo") as f:
-      for line in f:
-        if line.startswith("model name"):
-          return f"CPU: {line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
-  except OSError:
-    pass
-  return f"CPU ({os.cpu_count()} cores)"
+  from second_grasp_jax.hardware import cpu_description  # pylint: disable=g-import-not-at-top
+  return cpu_description()
 
 
 @dataclasses.dataclass

@@ -49,15 +49,8 @@ def _local_hardware(device: str | None) -> str | None:
   they ran (this machine); a GPU name stays as recorded."""
   if device != "cpu":
     return device
-  import os
-  try:
-    with open("/proc/cpuinfo") as f:
-      for line in f:
-        if line.startswith("model name"):
-          return f"CPU: {line.split(':', 1)[1].strip()} ({os.cpu_count()} cores)"
-  except OSError:
-    pass
-  return "cpu"
+  from second_grasp_jax.hardware import cpu_description  # pylint: disable=g-import-not-at-top
+  return cpu_description()
 
 
 def _value(split: dict | None, key: str):

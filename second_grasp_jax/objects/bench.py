@@ -25,14 +25,8 @@ import numpy as np
 
 
 def _hardware() -> dict:
-  cpu = platform.processor() or "unknown"
-  try:
-    for line in open("/proc/cpuinfo", encoding="utf-8"):
-      if line.startswith("model name"):
-        cpu = line.split(":", 1)[1].strip()
-        break
-  except OSError:
-    pass
+  from second_grasp_jax.hardware import cpu_model  # pylint: disable=g-import-not-at-top
+  cpu = cpu_model()
   import os
   hw = dict(cpu=cpu, cpu_count=os.cpu_count(), python=platform.python_version(),
             load_average_1m_at_start=round(os.getloadavg()[0], 2))

@@ -48,6 +48,12 @@ class SolverParams:
   iterations: int = 12
   damping: float = 0.02        # lambda (m): caps the step near singularities
   step_size: float = 1.0       # eta
+  adaptive_damping: bool = True  # Levenberg-Marquardt schedule (`solve`)
+  damping_down: float = 0.5    # lambda *= this after a step that lowered the cost
+  damping_up: float = 4.0      # lambda *= this after one that raised it (undone)
+  damping_min: float = 0.002
+  damping_max: float = 0.2
+  limit_passes: int = 1        # active-set re-solves for joints hitting limits
   wrist_weight: float = 1.0    # W on the 6 wrist DoF (1 = plain DLS)
   standoff: float = 0.01       # init fingertip clearance (m)
   keepout_weight: float = 0.0  # palm keep-out rows; 0 = off
@@ -140,25 +146,45 @@ def _residual(kin, h, points, masks):
   return jnp.sqrt(jnp.sum(e ** 2) / n), y
 
 
-def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
-             normals: jax.Array, valid: jax.Array, masks: jax.Array,
-             params: SolverParams, sdf: dict | None = None
-             ) -> tuple[jax.Array, jax.Array, jax.Array]:
-  """One damped least-squares update (module docstring, steps 1-3).
+def _dls(jmat, e, wdiag, lam2):
+  """dh = -W J^T (J W J^T + lambda^2 I)^-1 e (row space, the paper's form), or
+  the same step in joint space when J has more rows than columns."""
+  jw = jmat * wdiag[None, :]
+  rows, nq = jmat.shape
+  if rows <= nq:
+    return -jw.T @ jnp.linalg.solve(jw @ jmat.T + lam2 * jnp.eye(rows), e)
+  return -jnp.linalg.solve(jw.T @ jmat + lam2 * jnp.eye(nq), jw.T @ e)
 
-  Args:
-    kin: the hand tables.
-    h: (nq,) current configuration.
-    points, normals: (N, 3) contact map; valid: (N,) bool.
-    masks: (F, N) finger regions.
-    params: solver settings.
-    sdf: optional object signed-distance grid (`sdf_value`); when given, the
-      keep-out and contact rows use it instead of the map's tangent planes.
 
-  Returns:
-    h_new: (nq,) updated, clipped to the joint limits;
-    residual: () RMS fingertip-to-region distance at h (before the step);
-    targets: (F, 3) the nearest targets used.
+def _limited_step(h, jmat, e, wdiag, lower, upper, lam2, params):
+  """h + eta dh with joint limits handled as an active set (fixed passes).
+
+  Plain clip-after-step wastes the motion the DLS step assigns to a joint that
+  then gets clipped: the other joints never learn that it did not move, so
+  convergence stalls at limit-touching poses. Here a joint the step would push
+  past its limit is set onto that limit and frozen (its Jacobian column
+  zeroed), and the remaining joints are re-solved for the error left over
+  after the frozen joints' (linearised) motion, `limit_passes` times. With
+  `limit_passes = 0` this is the plain clipped step.
+  """
+  free = jnp.ones_like(h)
+  fixed_step = jnp.zeros_like(h)      # motion of the frozen joints (to limit)
+  step = params.step_size * _dls(jmat, e, wdiag, lam2)
+  for _ in range(params.limit_passes):
+    over = (free > 0) & ((h + step < lower) | (h + step > upper))
+    fixed_step = jnp.where(over, jnp.clip(h + step, lower, upper) - h,
+                           fixed_step)
+    free = jnp.where(over, 0.0, free)
+    e_left = e + jmat @ fixed_step
+    step = fixed_step + params.step_size * _dls(jmat * free[None, :], e_left,
+                                                wdiag, lam2)
+  return jnp.clip(h + step, lower, upper)
+
+
+def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
+  """Steps 1-2 at h: e (R,), J (R, nq), RMS fingertip residual (), targets (F, 3).
+
+  R = 3F fingertip rows (+ 1 keep-out row, + K contact rows when enabled).
   """
   f = kin.n_fingers
   use_contact = params.contact_weight > 0
@@ -194,17 +220,40 @@ def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
     jrows.append(jr)
   e = jnp.concatenate(e)
   jmat = jnp.concatenate(jrows, axis=0)
-  wdiag = jnp.concatenate([jnp.full(6, params.wrist_weight, jnp.float32),
-                           jnp.ones(kin.nq - 6, jnp.float32)])
-  jw = jmat * wdiag[None, :]
-  lam2 = params.damping ** 2
-  if jmat.shape[0] <= kin.nq:   # row space: (J W J^T + lambda^2 I)^-1, paper form
-    dh = -jw.T @ jnp.linalg.solve(jw @ jmat.T + lam2 * jnp.eye(jmat.shape[0]), e)
-  else:                         # the same step in joint space (push-through)
-    dh = -jnp.linalg.solve(jw.T @ jmat + lam2 * jnp.eye(kin.nq), jw.T @ e)
-  h_new = jnp.clip(h + params.step_size * dh, kin.lower, kin.upper)
   n = jnp.maximum(jnp.sum(has), 1)
   residual = jnp.sqrt(jnp.sum(e[:3 * kin.n_fingers] ** 2) / n)
+  return e, jmat, residual, y
+
+
+def _weights(kin, params):
+  return jnp.concatenate([jnp.full(6, params.wrist_weight, jnp.float32),
+                          jnp.ones(kin.nq - 6, jnp.float32)])
+
+
+def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
+             normals: jax.Array, valid: jax.Array, masks: jax.Array,
+             params: SolverParams, sdf: dict | None = None
+             ) -> tuple[jax.Array, jax.Array, jax.Array]:
+  """One damped least-squares update at lambda = `params.damping`.
+
+  Args:
+    kin: the hand tables.
+    h: (nq,) current configuration.
+    points, normals: (N, 3) contact map; valid: (N,) bool.
+    masks: (F, N) finger regions.
+    params: solver settings.
+    sdf: optional object signed-distance grid (`sdf_value`); when given, the
+      keep-out and contact rows use it instead of the map's tangent planes.
+
+  Returns:
+    h_new: (nq,) updated, within the joint limits;
+    residual: () RMS fingertip-to-region distance at h (before the step);
+    targets: (F, 3) the nearest targets used.
+  """
+  e, jmat, residual, y = _linearise(kin, h, points, normals, valid, masks,
+                                    params, sdf)
+  h_new = _limited_step(h, jmat, e, _weights(kin, params), kin.lower, kin.upper,
+                        params.damping ** 2, params)
   return h_new, residual, y
 
 
@@ -218,11 +267,40 @@ def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
     (iterations + 1,) (entry i: before step i; last: final), targets (F, 3)
     (nearest targets at the final h).
   """
-  def body(h, _):
-    h_new, res, _ = dls_step(kin, h, points, normals, valid, masks, params, sdf)
-    return h_new, res
-  h, hist = jax.lax.scan(body, h0, None, length=params.iterations)
-  res, y = _residual(kin, h, points, masks)
+  wdiag = _weights(kin, params)
+  lin = functools.partial(_linearise, kin, points=points, normals=normals,
+                          valid=valid, masks=masks, params=params, sdf=sdf)
+  step = lambda h, e, jmat, lam: _limited_step(
+      h, jmat, e, wdiag, kin.lower, kin.upper, lam ** 2, params)
+  if not params.adaptive_damping:
+    def body(h, _):
+      e, jmat, res, _ = lin(h)
+      return step(h, e, jmat, params.damping), res
+    h, hist = jax.lax.scan(body, h0, None, length=params.iterations)
+    res, y = _residual(kin, h, points, masks)
+    return {"h": h, "residual": res,
+            "residual_history": jnp.concatenate([hist, res[None]]),
+            "targets": y}
+
+  # Levenberg-Marquardt: a step that lowers the cost |e|^2 (targets re-chosen
+  # at the new pose) is kept and lambda shrinks; one that raises it is undone
+  # (h, e, J of the last kept pose are carried, so no extra kinematics) and
+  # lambda grows. One linearisation per iteration, as in the plain loop.
+  e0, j0, r0, y0 = lin(h0)
+  def lm_body(carry, _):
+    h_keep, e_keep, j_keep, r_keep, y_keep, lam = carry
+    h_try = step(h_keep, e_keep, j_keep, lam)
+    e, jmat, res, y = lin(h_try)
+    better = jnp.sum(e ** 2) < jnp.sum(e_keep ** 2)
+    pick = lambda a, b: jnp.where(better, a, b)
+    lam = pick(jnp.maximum(lam * params.damping_down, params.damping_min),
+               jnp.minimum(lam * params.damping_up, params.damping_max))
+    carry = (pick(h_try, h_keep), pick(e, e_keep), pick(jmat, j_keep),
+             pick(res, r_keep), pick(y, y_keep), lam)
+    return carry, r_keep
+  carry = (h0, e0, j0, r0, y0, jnp.asarray(params.damping, jnp.float32))
+  (h, _, _, res, y, _), hist = jax.lax.scan(lm_body, carry, None,
+                                            length=params.iterations)
   return {"h": h, "residual": res,
           "residual_history": jnp.concatenate([hist, res[None]]), "targets": y}
 

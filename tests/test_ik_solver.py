@@ -248,3 +248,41 @@ def test_sdf_grid_and_trilinear_lookup():
   lookup = {k: jnp.asarray(v) for k, v in s.items()}
   assert float(solver.sdf_value(lookup, jnp.zeros(3))) < -0.025
   assert abs(float(solver.sdf_value(lookup, jnp.array([0.05, 0.0, 0.0]))) - 0.02) < 4e-3
+
+
+def test_limit_touching_target_converges_in_12_iterations():
+  # A reachable pose with many finger joints exactly at a limit, started from
+  # a perturbed pose: the DLS step pushes those joints past their limits.
+  # Clip-after-step with a fixed lambda stalls here (the motion assigned to a
+  # clipped joint is lost); the active-set step with the LM schedule does not.
+  kin = kinematics.load_kinematics("allegro")
+  rng = np.random.default_rng(7)
+  h_star = np.asarray(kin.spec.default_qpos, np.float64).copy()
+  h_star[6:] += rng.uniform(0.1, 0.4, kin.nq - 6)
+  h_star = np.clip(h_star, kin.lower, kin.upper)
+  at_limit = np.arange(6, kin.nq)[rng.random(kin.nq - 6) < 0.5]
+  h_star[at_limit] = np.where(rng.random(len(at_limit)) < 0.5,
+                              kin.lower[at_limit], kin.upper[at_limit])
+  tips = jnp.asarray(_c_points(kin, h_star)[0][kin.tip_slice], jnp.float32)
+  f = kin.n_fingers
+  masks = jnp.eye(f, dtype=bool)
+  h0 = h_star.copy()
+  h0[:3] += rng.uniform(-0.01, 0.01, 3)
+  h0[3:6] += rng.uniform(-0.1, 0.1, 3)
+  h0[6:] += rng.uniform(-0.3, 0.3, kin.nq - 6)
+  h0 = np.clip(h0, kin.lower, kin.upper).astype(np.float32)
+
+  def final_residual(params):
+    out = jax.jit(lambda h: solver.solve(kin, h, tips, jnp.zeros_like(tips),
+                                         jnp.ones(f, bool), masks, params))(h0)
+    h = np.asarray(out["h"])
+    assert np.all(h >= kin.lower) and np.all(h <= kin.upper)
+    return float(out["residual"]), np.asarray(out["residual_history"])
+
+  res, hist = final_residual(solver.SolverParams(iterations=12))
+  old, _ = final_residual(solver.SolverParams(iterations=12, limit_passes=0,
+                                              adaptive_damping=False))
+  assert hist[0] > 5e-3
+  assert np.all(np.diff(hist) <= 1e-6), hist     # LM keeps only improvements
+  assert res < 1e-5, (res, old)
+  assert old > 1e-5, old          # the stall this test guards against (0.14 mm)

@@ -7,9 +7,19 @@ by the appendix's alternating procedure, `iterations` times (12 by default):
      every iteration), e = [xi_f(h) - y_f*]_f  (3F,);
   2. J = d e / d h (3F, nq), fingertip pad Jacobians from MJX kinematics
      (`kinematics.py`, the same columns as MuJoCo's mj_jac);
-  3. dh = -W J^T (J W J^T + lambda^2 I)^-1 e, h <- clip(h + eta dh, lower, upper):
-     joint limits are enforced by clipping after every step (so they are never
-     violated). W = diag(wrist_weight x6, 1 x n_joints) (W = I: the plain DLS step).
+  3. dh = -W J^T (J W J^T + lambda^2 I)^-1 e, h <- h + eta dh within [lower,
+     upper]. W = diag(wrist_weight x6, 1 x n_joints) (W = I: the plain DLS step).
+Joint limits (`_limited_step`): a joint the step would push past a limit is set
+onto it and frozen (its column of J zeroed), and the other joints are re-solved
+for the error that is left, `limit_passes` (1) times; then a final clip, so
+limits are never violated. Plain clip-after-step (`limit_passes = 0`) loses the
+motion given to a clipped joint and stalls at limit-touching poses.
+Damping (`adaptive_damping`, on by default): Levenberg-Marquardt. lambda starts
+at `damping`; a step that lowers |e|^2 (targets re-chosen at the new pose) is
+kept and lambda *= `damping_down`; one that raises it is undone and lambda *=
+`damping_up` (within [`damping_min`, `damping_max`]). The last kept pose's e and
+J are carried, so an iteration still costs one linearisation. Off: every step
+uses lambda = `damping` and is kept.
 Fingers whose region is empty contribute zero rows (zero residual, zero step).
 
 Optional terms beyond the paper's objective, off by default, judged against the
@@ -264,8 +274,9 @@ def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
 
   Returns:
     dict with h (nq,), residual () at the final h, residual_history
-    (iterations + 1,) (entry i: before step i; last: final), targets (F, 3)
-    (nearest targets at the final h).
+    (iterations + 1,) (entry i: at the pose step i starts from, i.e. the last
+    kept one with adaptive damping, so non-increasing; last: final), targets
+    (F, 3) (nearest targets at the final h).
   """
   wdiag = _weights(kin, params)
   lin = functools.partial(_linearise, kin, points=points, normals=normals,

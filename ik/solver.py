@@ -19,7 +19,8 @@ at `damping`; a step that lowers |e|^2 (targets re-chosen at the new pose) is
 kept and lambda *= `damping_down`; one that raises it is undone and lambda *=
 `damping_up` (within [`damping_min`, `damping_max`]). The last kept pose's e and
 J are carried, so an iteration still costs one linearisation. Off: every step
-uses lambda = `damping` and is kept.
+uses lambda = `damping` and is kept. With the optional keep-out / contact rows
+on, both are off (the plain clipped step those terms were tuned with).
 Fingers whose region is empty contribute zero rows (zero residual, zero step).
 
 Optional terms beyond the paper's objective, off by default, judged against the
@@ -278,6 +279,12 @@ def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
     kept one with adaptive damping, so non-increasing; last: final), targets
     (F, 3) (nearest targets at the final h).
   """
+  if params.contact_weight > 0 or params.keepout_weight > 0:
+    # The optional surface terms were tuned with the plain clipped step; the LM
+    # schedule judges steps by the total cost and rejects the ones that trade
+    # fingertip error for contact, which cut their coverage (bench: Shadow
+    # Cov.@5mm 15.4 -> 8.2 % for 12+sdf). So they keep the plain step.
+    params = dataclasses.replace(params, adaptive_damping=False, limit_passes=0)
   wdiag = _weights(kin, params)
   lin = functools.partial(_linearise, kin, points=points, normals=normals,
                           valid=valid, masks=masks, params=params, sdf=sdf)

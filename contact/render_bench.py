@@ -124,8 +124,8 @@ def _markdown(result: dict) -> str:
            f"1-minute load average at the end {hw['load_average_1min_at_end']:.1f} "
            "(other jobs were sharing the CPU).", "",
            "| resolution | objects | render 4 views (s/obj) | geometric proposer "
-           "(s/obj) | GrabCut masks (s/obj) | 1,000 objects, render (s, extrapolated)"
-           " | 1,000 objects, all (s, extrapolated) | part IoU (mean best) |",
+           "(s/obj) | GrabCut masks (s/obj) | 1,000 objects, render (s) | 1,000 "
+           "objects, all (s) | part IoU (mean best) |",
            "|---|---|---|---|---|---|---|---|"]
   for r in result["runs"]:
     p = r["per_object_mean_s"]
@@ -135,8 +135,12 @@ def _markdown(result: dict) -> str:
                  f"{p['grabcut_masks_s']:.3f} | {e['render']:.0f} | "
                  f"{e['render+propose+masks']:.0f} | "
                  f"{r['geometric_part_iou_mean']:.2f} |")
-  lines += ["", "The 1,000-object figures are linear extrapolations of the measured "
-            "per-object means (stated in docs/results/render.json); the render "
+  measured = all(r["objects"] >= 1000 for r in result["runs"])
+  lines += ["", ("The 1,000-object figures are per-object means times 1,000 over "
+                 "runs of 1,000 objects (measured, not extrapolated)" if measured else
+                 "The 1,000-object figures are linear extrapolations of the measured "
+                 "per-object means (stated in docs/results/render.json)")
+            + "; the render "
             "itself is deterministic Embree ray casting (one ray per pixel). Part "
             "IoU: for each ground-truth part, the best area IoU with any proposed "
             "part, averaged (labels used only for this score, never by the "

@@ -53,7 +53,7 @@ bench-objects: $(STAMP)
 	$(PY) -m second_grasp_jax.objects.bench $(ARGS)
 
 bench-render: $(STAMP)
-	$(PY) -m second_grasp_jax.contact.render_bench --quick $(ARGS)
+	$(PY) -m second_grasp_jax.contact.render_bench $(ARGS)
 
 bench-contact: $(STAMP)
 	$(PY) -m second_grasp_jax.contact.bench $(ARGS)

@@ -159,7 +159,7 @@ def main(argv=None) -> int:
   parser.add_argument("--out-json", default=str(REPO / "docs/results/render.json"))
   parser.add_argument("--out-md", default=str(REPO / "docs/benchmarks/render.md"))
   args = parser.parse_args(argv)
-  n = args.n or (30 if args.quick else 150)
+  n = args.n or (30 if args.quick else 1000)
   from second_grasp_jax import io
   runs = []
   for size in args.sizes:

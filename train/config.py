@@ -177,6 +177,9 @@ def _cpu_smoke(d: dict[str, Any]) -> None:
 def _gpu(d: dict[str, Any]) -> None:
   d["name"] = "gpu"
   d["objects"].update(n_per_category=20, workers=8)
+  # MuJoCo Warp on the GPU (impl="jax" stays the CPU default); contacts are
+  # allocated for envs.lift's default warp.max_worlds, >= num_envs below.
+  d["env"].update(overrides=("impl=warp",))
   # Playground LEAP-like settings (peers.md): 8192 envs, unroll 20-40, 32
   # minibatches, 4 updates per batch, gamma 0.99, lr 3e-4, entropy 1e-2.
   d["ppo"].update(num_timesteps=400_000_000, num_envs=8192, episode_length=200,

@@ -30,6 +30,21 @@ def _parse_value(text: str) -> Any:
     return text  # a bare string such as `shadow`
 
 
+def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
+  """["a.b=1", "c=x"] -> {"a.b": 1, "c": "x"} (values parsed as Python literals).
+
+  Raises:
+    ValueError: naming an item that is not of the form key=value.
+  """
+  pairs = {}
+  for item in items:
+    if "=" not in item:
+      raise ValueError(f"config override {item!r} is not of the form key=value")
+    key, value = item.split("=", 1)
+    pairs[key.strip()] = _parse_value(value.strip())
+  return pairs
+
+
 def apply_overrides(cfg: ConfigDict,
                     overrides: Mapping[str, Any] | Iterable[str] | None) -> ConfigDict:
   """Returns a copy of `cfg` with dotted-key overrides applied.
@@ -48,13 +63,7 @@ def apply_overrides(cfg: ConfigDict,
   if not overrides:
     return out
   if not isinstance(overrides, Mapping):
-    pairs = {}
-    for item in overrides:
-      if "=" not in item:
-        raise ValueError(f"config override {item!r} is not of the form key=value")
-      key, value = item.split("=", 1)
-      pairs[key.strip()] = _parse_value(value.strip())
-    overrides = pairs
+    overrides = parse_overrides(overrides)
   for key, value in overrides.items():
     node = out
     parts = key.split(".")

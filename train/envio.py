@@ -43,9 +43,7 @@ def env_overrides(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]
     over["reward.pose"] = 0.0
   if not cfg.guidance.contact_reward:
     over["reward.contact"] = 0.0
-  for item in cfg.env.overrides:
-    key, value = item.split("=", 1)
-    over[key.strip()] = cfglib._parse_value(value.strip())  # same parser as --set
+  over.update(cfglib.parse_overrides(cfg.env.overrides))  # same parser as --set
   return over
 
 

@@ -26,6 +26,23 @@ _WRAPPER_KEYS = ("steps", "truncation", "episode_done", "episode_metrics",
                  "first_state", "first_obs", "first_info")
 
 
+def reset_where(done: jax.Array, first: jax.Array, now: jax.Array) -> jax.Array:
+  """`first` in the worlds where `done`, else `now`.
+
+  Args:
+    done: (B,) or () episode-end flags.
+    first, now: (B, ...) a leaf of the first and of the current state. Leaves
+      without a leading world axis of size B (MJX's warp Data carries shared and
+      zero-size buffers, e.g. shape (0,)) are returned as `now`: there is
+      nothing per world to reset.
+  """
+  if done.shape:
+    if now.ndim == 0 or now.shape[0] != done.shape[0]:
+      return now
+    done = jnp.reshape(done, [now.shape[0]] + [1] * (now.ndim - 1))
+  return jnp.where(done > 0, first, now)
+
+
 class Wrapper:
   """Delegates everything to the wrapped env."""
 
@@ -99,10 +116,7 @@ class AutoResetWrapper(Wrapper):
     state = self.env.step(state, action)
 
     def where_done(first, now):
-      done = state.done
-      if done.shape:
-        done = jnp.reshape(done, [now.shape[0]] + [1] * (now.ndim - 1))
-      return jnp.where(done > 0, first, now)
+      return reset_where(state.done, first, now)
 
     data = jax.tree_util.tree_map(where_done, state.info["first_state"], state.data)
     obs = jax.tree_util.tree_map(where_done, state.info["first_obs"], state.obs)

@@ -35,12 +35,20 @@ setup() {
       --target /tmp/site $extra && touch /tmp/site/.extra
   fi
   # The stage folders are installed as subpackages of second_grasp_jax; without a
-  # build backend on that machine, lay the package out by copying.
-  rm -rf /tmp/sgj && mkdir -p /tmp/sgj
-  cp -r second_grasp_jax /tmp/sgj/second_grasp_jax
-  for s in contact ik envs train; do cp -r "$s" "/tmp/sgj/second_grasp_jax/$s"; done
-  export PYTHONPATH=/tmp/sgj:/tmp/site
-  export XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1 MUJOCO_GL=egl
+  # build backend on that machine, link them in (this is the device's copy of
+  # the tree; `python -m` puts the tree first on sys.path, so a copy elsewhere
+  # would be shadowed by the tree's own second_grasp_jax/).
+  for s in contact ik envs train; do
+    [ -e "second_grasp_jax/$s" ] || ln -s "../$s" "second_grasp_jax/$s"
+  done
+  export PYTHONPATH="$PWD:/tmp/site"
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1
+  # Off-screen rendering needs libEGL; without it mujoco's import itself fails.
+  if python3 -c 'import ctypes; ctypes.CDLL("libEGL.so.1")' 2>/dev/null; then
+    export MUJOCO_GL=egl
+  else
+    export MUJOCO_GL=disable
+  fi
   python3 - <<'PY'
 import jax, mujoco
 print("jax", jax.__version__, jax.devices(), "mujoco", mujoco.__version__)

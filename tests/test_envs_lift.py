@@ -364,3 +364,18 @@ def test_cli_registers_env_check():
   args = parser.parse_args(["env-check", "--worlds", "2", "--set", "max_boxes=2"])
   assert args.func is not None and args.worlds == 2 and args.set == ["max_boxes=2"]
   assert "env-check" in parser.format_help()
+
+
+def test_reset_where_resets_per_world_leaves_and_keeps_shared_buffers():
+  from second_grasp_jax.envs import wrapper
+  done = jnp.array([1.0, 0.0, 1.0])
+  first = jnp.zeros((3, 2))
+  now = jnp.ones((3, 2))
+  np.testing.assert_array_equal(wrapper.reset_where(done, first, now),
+                                [[0, 0], [1, 1], [0, 0]])
+  # warp Data holds zero-size and shared (not per world) buffers: left as they are.
+  empty = jnp.zeros((0,))
+  assert wrapper.reset_where(done, empty, empty).shape == (0,)
+  shared = jnp.arange(5.0)
+  np.testing.assert_array_equal(wrapper.reset_where(done, -shared, shared), shared)
+  assert wrapper.reset_where(jnp.array(1.0), jnp.zeros(()), jnp.ones(())) == 0.0

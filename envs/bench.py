@@ -10,8 +10,8 @@ auto-reset, exactly what PPO runs) over a synthetic bank of `--objects` distinct
 random box/capsule objects (or a run's data dirs via --set data.*=...), jits a
 `lax.scan` of `--steps` control steps with random actions, and times it after
 compilation. MuJoCo Playground's LeapCubeReorient runs in the same process as
-the peer reference when it can be built (it needs mujoco_menagerie's LEAP
-meshes, which playground 0.2.0 fetches at run time; offline it cannot).
+the peer reference (playground 0.2.0 fetches mujoco_menagerie's LEAP meshes at
+run time; offline, visual-only stand-in meshes take their place, see below).
 Writes docs/results/env.json and docs/benchmarks/env.md.
 """
 

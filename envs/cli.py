@@ -24,6 +24,10 @@ def register(subparsers) -> None:
   p.add_argument("--seed", type=int, default=0)
   p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                  help="env config override, repeatable (e.g. --set impl=warp)")
+  p.add_argument("--budget", action="store_true",
+                 help="also replay a scripted grasp of every bank row in MuJoCo C "
+                 "and compare its contact / constraint-row counts with "
+                 "warp.contacts_per_world / warp.njmax")
   p.set_defaults(func=_env_check)
 
 
@@ -55,6 +59,16 @@ def _env_check(args) -> int:
         f"skipped={len(env.skipped)} (built in {time.perf_counter() - t0:.1f} s)")
   for s in env.skipped:
     print(f"  skipped {s}")
+  if args.budget:
+    from second_grasp_jax.envs import budget  # pylint: disable=g-import-not-at-top
+    counts = budget.squeeze_counts(env, range(env.bank.size))
+    w = cfg.warp
+    print(f"scripted grasp, {env.bank.size} rows: max contacts {counts['max_ncon']} "
+          f"(warp.contacts_per_world {w.contacts_per_world}), max constraint rows "
+          f"{counts['max_nefc']} (warp.njmax {w.njmax})")
+    if counts["max_ncon"] > w.contacts_per_world or counts["max_nefc"] > w.njmax:
+      print("  over budget: raise warp.contacts_per_world / warp.njmax, or rows "
+            "are dropped under impl=warp")
   wrapped = envs.wrap_for_brax_training(env, episode_length=cfg.episode_length)
   reset, step = jax.jit(wrapped.reset), jax.jit(wrapped.step)
   t0 = time.perf_counter()

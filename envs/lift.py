@@ -70,8 +70,11 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       hand=HAND_FOR_ENV[name],
       impl="jax",                 # "jax" (CPU/GPU) or "warp" (MuJoCo Warp, GPU)
       # MuJoCo Warp allocates contacts for all worlds at once (naconmax =
-      # contacts_per_world * max_worlds) and constraints per world (njmax).
-      warp=dict(max_worlds=16384, contacts_per_world=48, njmax=192),
+      # contacts_per_world * max_worlds) and constraints per world (njmax);
+      # what overflows is dropped. A scripted grasp of 8-piece procedural
+      # objects reaches 66 contacts / 385 rows in MuJoCo C (envs/budget.py;
+      # `second-grasp env-check --budget`); 48 / 192 overflowed on the GPU.
+      warp=dict(max_worlds=16384, contacts_per_world=96, njmax=512),
       ctrl_dt=1.0 / 60.0,         # 60 Hz control, as the peers
       sim_dt=1.0 / 120.0,         # 2 substeps per control step, as the peers
       episode_length=200,

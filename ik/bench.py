@@ -99,10 +99,58 @@ def _timed(fn, *args, repeats: int = 3):
   return out, best
 
 
+def throughput(P, N, V, on_gpu: bool, device_kind: str,
+               batch: int | None = None, quick: bool = False) -> dict:
+  """Poses/s at 12 iterations (Shadow), batched over replicated rows.
+
+  On a GPU both the GPU figure (batch default 65,536) and the CPU figure of the
+  same host are measured; on a CPU only the latter (batch default 4,096).
+
+  Args:
+    P, N, V: (M, N_POINTS, 3), (M, N_POINTS, 3), (M, N_POINTS) contact maps.
+  """
+  import jax
+  from second_grasp_jax import hands
+  from second_grasp_jax.ik import kinematics, solver
+  m = len(P)
+  params = solver.SolverParams(iterations=12)
+
+  def poses_per_s(fn, rows):
+    reps = -(-rows // m)
+    bp, bn, bv = (np.concatenate([a] * reps)[:rows] for a in (P, N, V))
+    _, t = _timed(fn, bp, bn, bv, repeats=2)
+    return rows / t
+
+  out = {}
+  cpu_batch = 1024 if quick else 4096
+  if on_gpu:
+    gb = batch or 65536
+    fn = solver.batched_solver(kinematics.load_kinematics("shadow"), params)
+    out.update(gpu_poses_per_s_12=poses_per_s(fn, gb), gpu_batch=gb,
+               gpu_device=device_kind)
+    print(f"GPU {device_kind}: {out['gpu_poses_per_s_12']:.0f} poses/s "
+          f"(batch {gb}, 12 iterations, shadow)", flush=True)
+    with jax.default_device(jax.devices("cpu")[0]):
+      # A fresh model whose arrays live on the CPU, so nothing crosses devices.
+      cpu_kin = kinematics.make_kinematics(hands.load("shadow"))
+      fn = solver.batched_solver.__wrapped__(cpu_kin, params)
+      out["cpu_poses_per_s_12"] = poses_per_s(fn, cpu_batch)
+  else:
+    cpu_batch = batch or cpu_batch
+    fn = solver.batched_solver(kinematics.load_kinematics("shadow"), params)
+    out.update(gpu_poses_per_s_12=None, gpu_device="none (no GPU visible to jax)",
+               cpu_poses_per_s_12=poses_per_s(fn, cpu_batch))
+  out["cpu_batch"] = cpu_batch
+  print(f"CPU: {out['cpu_poses_per_s_12']:.0f} poses/s (12 iterations, shadow)",
+        flush=True)
+  return out
+
+
 def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
         mink_rows: int = 30, throughput_batch: int | None = None,
         n_surface: int = 1024, out_json="docs/results/ik.json",
-        out_md="docs/benchmarks/ik.md", maps_dir=None, objects_dir=None) -> dict:
+        out_md="docs/benchmarks/ik.md", maps_dir=None, objects_dir=None,
+        throughput_only: bool = False) -> dict:
   import jax
   from second_grasp_jax.ik import kinematics, metrics, mink_peer, solver
   if maps_dir:
@@ -123,6 +171,13 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
              "device": f"{dev.platform}: {dev.device_kind}", "cpu": _cpu_model(),
              "jax": jax.__version__}
   print(f"{m} objects from {source}; device {results['device']}; CPU {results['cpu']}")
+  # Throughput first: it is the quick figure, and the coverage loops below
+  # (trimesh, CPU) are what a time limit cuts.
+  results.update(throughput(P, N, V, on_gpu, dev.device_kind, throughput_batch, quick))
+  if throughput_only:
+    from second_grasp_jax import io
+    io.write_json(out_json, results)
+    return results
 
   variants = {str(it): solver.SolverParams(iterations=it) for it in ITERATIONS}
   variants["12+contact"] = solver.SolverParams(iterations=12, contact_weight=0.3,
@@ -157,36 +212,6 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
             f"Cov@2mm {cov['cov2']:5.2f}%  Cov@5mm {cov['cov5']:5.2f}%  "
             f"inside {cov['inside']:5.2f}%  residual {row['residual_mm']:.3f} mm",
             flush=True)
-
-  # Throughput at 12 iterations, Shadow Hand, large batch of replicated rows.
-  kin = kinematics.load_kinematics("shadow")
-  fn = solver.batched_solver(kin, solver.SolverParams(iterations=12))
-  def throughput(batch):
-    reps = -(-batch // m)
-    bp, bn, bv = (np.concatenate([a] * reps)[:batch] for a in (P, N, V))
-    _, t = _timed(fn, bp, bn, bv, repeats=2)
-    return batch / t
-  cpu_batch = 1024 if quick else 4096
-  if on_gpu:
-    gb = throughput_batch or 65536
-    results["gpu_poses_per_s_12"] = throughput(gb)
-    results["gpu_batch"] = gb
-    results["gpu_device"] = dev.device_kind
-    print(f"GPU {dev.device_kind}: {results['gpu_poses_per_s_12']:.0f} poses/s "
-          f"(batch {gb}, 12 iterations, shadow)")
-    with jax.default_device(jax.devices("cpu")[0]):
-      # A fresh model whose arrays live on the CPU, so nothing crosses devices.
-      from second_grasp_jax import hands
-      cpu_kin = kinematics.make_kinematics(hands.load("shadow"))
-      fn = solver.batched_solver.__wrapped__(cpu_kin,
-                                             solver.SolverParams(iterations=12))
-      results["cpu_poses_per_s_12"] = throughput(cpu_batch)
-  else:
-    results["gpu_poses_per_s_12"] = None
-    results["gpu_device"] = "none (no GPU visible to jax)"
-    results["cpu_poses_per_s_12"] = throughput(throughput_batch or cpu_batch)
-  results["cpu_batch"] = cpu_batch
-  print(f"CPU: {results['cpu_poses_per_s_12']:.0f} poses/s (12 iterations, shadow)")
 
   # mink on the same targets (same masks and h0), CPU, one pose at a time.
   k = min(mink_rows, m)
@@ -277,13 +302,16 @@ def main(argv=None) -> int:
                  help="use this folder's contact_maps.npz (first --objects rows)")
   p.add_argument("--objects-dir", default=None,
                  help="objects folder (manifest.json) the --maps rows refer to")
+  p.add_argument("--throughput-only", action="store_true",
+                 help="only poses/s at 12 iterations (JSON only, no table)")
   p.add_argument("--json", default="docs/results/ik.json")
   p.add_argument("--md", default="docs/benchmarks/ik.md")
   a = p.parse_args(argv)
   n = a.objects or (20 if a.quick else 100)
   run(n_objects=n, quick=a.quick, seed=a.seed,
       mink_rows=a.mink_rows or (10 if a.quick else 30), throughput_batch=a.batch,
-      out_json=a.json, out_md=a.md, maps_dir=a.maps, objects_dir=a.objects_dir)
+      out_json=a.json, out_md=a.md, maps_dir=a.maps, objects_dir=a.objects_dir,
+      throughput_only=a.throughput_only)
   return 0
 
 

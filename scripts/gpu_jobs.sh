@@ -15,7 +15,9 @@ case "$job" in
         ${PG:---no-playground} --merge --out-json "$OUT/env_$impl.json" --out-md "$OUT/env_$impl.md" \
         2>&1 | grep -v '^Module' | tail -15
     done ;;
-  ik)
+  ik)  # poses/s first (about a minute), then the full table (over 4 min on a GPU host)
+    log ik-throughput; timeout 180 python3 -m second_grasp_jax.ik.bench --throughput-only \
+      --json "$OUT/ik_throughput.json" "$@" 2>&1 | tail -5
     log ik; timeout "${IK_S:-300}" python3 -m second_grasp_jax.ik.bench --json "$OUT/ik.json" --md "$OUT/ik.md" "$@" \
       2>&1 | tail -30 ;;
   contact)

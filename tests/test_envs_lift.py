@@ -379,3 +379,16 @@ def test_reset_where_resets_per_world_leaves_and_keeps_shared_buffers():
   shared = jnp.arange(5.0)
   np.testing.assert_array_equal(wrapper.reset_where(done, -shared, shared), shared)
   assert wrapper.reset_where(jnp.array(1.0), jnp.zeros(()), jnp.ones(())) == 0.0
+
+
+def test_warp_buffer_defaults_cover_a_scripted_grasp():
+  """envs.budget replays palm-down, close, lift in MuJoCo C (no buffer limits):
+  the default warp budget must hold its contacts and constraint rows (the old
+  48 / 192 did not: rows were dropped under impl=warp)."""
+  from second_grasp_jax.envs import budget
+  big = envs.load("ShadowLift", config_overrides={"data.synthetic_objects": 16})
+  counts = budget.squeeze_counts(big, range(16))  # 52 contacts / 268 rows
+  cfg = big.config.warp
+  assert counts["max_ncon"] > 8 and counts["max_nefc"] > 40  # the hand touched
+  assert counts["max_ncon"] <= cfg.contacts_per_world, counts
+  assert counts["max_nefc"] <= cfg.njmax, counts

@@ -65,6 +65,24 @@ def _unit(v, fallback):
   return jnp.where(n > 1e-6, v / jnp.maximum(n, 1e-12), fallback)
 
 
+def limit_approach(normal: jax.Array, min_z: float) -> jax.Array:
+  """The outward normal, tilted up until its z component is at least `min_z`.
+
+  The palm approaches along -normal. An upright object on a table cannot be
+  grasped from below, so a region that faces down (a base, a bottom) is
+  approached from the side (`min_z = 0`) or from above (`min_z > 0`). The
+  tilted normal keeps the region's horizontal heading (+x when it has none).
+  `min_z = -1` leaves every normal as it is.
+
+  Args:
+    normal: (3,) unit outward normal, object frame (z up on the table).
+    min_z: in [-1, 1].
+  """
+  heading = _unit(normal * jnp.array([1.0, 1.0, 0.0]), jnp.array([1.0, 0.0, 0.0]))
+  tilted = heading * jnp.sqrt(1.0 - min_z ** 2) + jnp.array([0.0, 0.0, min_z])
+  return jnp.where(normal[2] < min_z, tilted, normal)
+
+
 def grasp_frame(normal: jax.Array, finger_hint: jax.Array,
                 knuckle_hint: jax.Array) -> jax.Array:
   """(3, 3) right-handed frame with z = -normal and x along finger_hint ⟂ z.
@@ -90,7 +108,8 @@ def grasp_frame(normal: jax.Array, finger_hint: jax.Array,
 
 def assign_fingers(points: jax.Array, normals: jax.Array, valid: jax.Array,
                    n_fingers: int, thumb_index: int = 0,
-                   min_spread: float = 1e-3) -> Assignment:
+                   min_spread: float = 1e-3,
+                   min_approach_z: float = -1.0) -> Assignment:
   """Assigns a target region to every finger (see the module docstring).
 
   Args:
@@ -101,6 +120,8 @@ def assign_fingers(points: jax.Array, normals: jax.Array, valid: jax.Array,
     thumb_index: which finger is the thumb (static); the others are ordered like
       the hand's finger_names.
     min_spread: standard deviation (m) below which a direction is degenerate.
+    min_approach_z: lower bound on the z component of the approach normal
+      (`limit_approach`); -1 = any direction, as in the paper.
 
   Returns:
     An `Assignment`.
@@ -125,6 +146,7 @@ def assign_fingers(points: jax.Array, normals: jax.Array, valid: jax.Array,
   spread2 = jnp.sqrt(jnp.maximum(evals[1], 0.0))
   n_mean = jnp.sum(normals * wf[:, None], 0)
   n = _unit(n_mean, _unit(c, jnp.array([0.0, 0.0, 1.0])))
+  n = limit_approach(n, min_approach_z)
 
   status = jnp.where(count < 0.5, EMPTY,
                      jnp.where(spread1 < min_spread, SINGLE,

@@ -184,6 +184,7 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
                                                contact_points=32)
   variants["12+sdf"] = solver.SolverParams(iterations=12, contact_weight=0.3,
                                            contact_points=32, keepout_weight=1.0)
+  variants["12+up"] = solver.SolverParams(iterations=12, min_approach_z=0.3)
   t0 = time.perf_counter()
   grids = [metrics.sdf_grid(mesh) for mesh in meshes]
   sdf_args = tuple(np.stack([g[k] for g in grids])
@@ -203,14 +204,16 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
       cov = metrics.coverage_batch(hand, meshes, np.asarray(out["h"]), n_surface)
       res = np.asarray(out["residual"])
       row = {"s_per_pose": t / m, "cov2": cov["cov2"], "cov5": cov["cov5"],
-             "inside": cov["inside"], "residual_mm": float(1000 * res.mean()),
+             "inside": cov["inside"], "below_table": cov["below_table"],
+             "residual_mm": float(1000 * res.mean()),
              "residual_mm_median": float(1000 * np.median(res))}
       results[hand][key] = row
       if key == "12":
         ours_12[hand] = out
       print(f"{hand:8s} iter {key:10s} {t / m * 1e3:8.3f} ms/pose  "
             f"Cov@2mm {cov['cov2']:5.2f}%  Cov@5mm {cov['cov5']:5.2f}%  "
-            f"inside {cov['inside']:5.2f}%  residual {row['residual_mm']:.3f} mm",
+            f"inside {cov['inside']:5.2f}%  below table {cov['below_table']:5.2f}%  "
+            f"residual {row['residual_mm']:.3f} mm",
             flush=True)
 
   # mink on the same targets (same masks and h0), CPU, one pose at a time.
@@ -237,6 +240,10 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
   return results
 
 
+def _fmt_pct(v) -> str:
+  return "n/a" if v is None else f"{v:.2f}"
+
+
 def _write(results: dict, out_json, out_md) -> None:
   from second_grasp_jax import io
   io.write_json(out_json, results)
@@ -251,13 +258,14 @@ def _write(results: dict, out_json, out_md) -> None:
       "3.78 %, Cov.@5mm 15.11 %.",
       "",
       "| hand | iterations | s/pose | Cov.@2mm (%) | Cov.@5mm (%) | inside >5mm (%) "
-      "| residual (mm, mean / median) |",
-      "|---|---|---|---|---|---|---|",
+      "| below table (%) | residual (mm, mean / median) |",
+      "|---|---|---|---|---|---|---|---|",
   ]
   for hand in HANDS:
     for key, r in results[hand].items():
       lines.append(f"| {hand} | {key} | {r['s_per_pose']:.2e} | {r['cov2']:.2f} | "
-                   f"{r['cov5']:.2f} | {r['inside']:.2f} | {r['residual_mm']:.3f} / "
+                   f"{r['cov5']:.2f} | {r['inside']:.2f} | "
+                   f"{_fmt_pct(r.get('below_table'))} | {r['residual_mm']:.3f} / "
                    f"{r['residual_mm_median']:.3f} |")
   mk = results["mink"]
   gpu = results["gpu_poses_per_s_12"]
@@ -268,7 +276,9 @@ def _write(results: dict, out_json, out_md) -> None:
       "`12+sdf`: the same term and a palm keep-out (keepout_weight 1) against a "
       "24^3 object signed-distance grid (`metrics.sdf_grid`, "
       f"{results.get('sdf_grid_s_per_object', 0):.2f} s per object, not "
-      "included in s/pose). Neither is the paper's objective (fingertips only).",
+      "included in s/pose). Neither is the paper's objective (fingertips only). "
+      "`12+up`: the fingertip objective with approach normals kept at least "
+      "17 degrees above horizontal (min_approach_z 0.3, the pipeline's default).",
       "",
       "| throughput, 12 iterations, Shadow | poses/s |",
       "|---|---|",

@@ -6,7 +6,9 @@ lies within [-tau, tau]. Hand surface points are area-uniform samples on the han
 collision primitives (`kinematics.sample_geom_surface`), posed by MJX kinematics at
 h; distances come from trimesh (closest point on the mesh, sign from containment).
 We also report `inside`: the percentage of surface points deeper than 5 mm inside
-the object (a pose that "covers" by sinking into the object is not a good pose).
+the object (a pose that "covers" by sinking into the object is not a good pose),
+and `below_table`: the percentage below the plane the upright object rests on (a
+pose that reaches under the object cannot exist on the table).
 """
 
 from __future__ import annotations
@@ -48,7 +50,19 @@ def coverage(mesh: trimesh.Trimesh, hand_points: np.ndarray,
   out = {f"cov{int(round(t * 1000))}": float(100.0 * np.mean(np.abs(sd) <= t))
          for t in taus}
   out["inside"] = float(100.0 * np.mean(sd > 0.005))
+  out["below_table"] = below_table(mesh, hand_points)
   return out
+
+
+def below_table(mesh: trimesh.Trimesh, hand_points: np.ndarray,
+                margin: float = 0.002) -> float:
+  """% of hand surface points below the plane the upright object rests on.
+
+  That plane is the mesh's lowest vertex, object frame (z up); points more than
+  `margin` below it would be inside the table in the lift env.
+  """
+  floor = float(mesh.bounds[0][2])
+  return float(100.0 * np.mean(np.asarray(hand_points)[:, 2] < floor - margin))
 
 
 def coverage_batch(hand: str, meshes: list, h: np.ndarray,
@@ -56,12 +70,13 @@ def coverage_batch(hand: str, meshes: list, h: np.ndarray,
   """Mean coverage over rows: meshes[i] posed against hand configuration h[i].
 
   Returns:
-    dict cov2, cov5, inside: means (%) over rows; per_row: list of dicts.
+    dict cov2, cov5, inside, below_table: means (%) over rows; per_row: list
+    of dicts.
   """
   _, f = surface_kinematics(hand, n_surface)
   pts = np.asarray(f(np.asarray(h, np.float32)))
   rows = [coverage(m, p) for m, p in zip(meshes, pts)]
-  keys = rows[0].keys() if rows else ("cov2", "cov5", "inside")
+  keys = rows[0].keys() if rows else ("cov2", "cov5", "inside", "below_table")
   out = {k: float(np.mean([r[k] for r in rows])) if rows else 0.0 for k in keys}
   out["per_row"] = rows
   return out

@@ -58,6 +58,11 @@ def default_config() -> config_lib.ConfigDict:
       "contact_band": 0.03,
       "contact_points": 0,
       "min_spread": 0.001,
+      # Approach normals tilted to at least 17 degrees above horizontal
+      # (assign.limit_approach): on the real SGCR maps of 119 objects this cut
+      # the hand points below the table from 4.1 % to 0.65 % at the same
+      # residual (docs/benchmarks/ik.md). -1 = the paper's unconstrained h0.
+      "min_approach_z": 0.3,
       "batch_size": 1024,
   })
 

@@ -74,6 +74,9 @@ class SolverParams:
   contact_band: float = 0.03   # attract inner samples closer than this (m)
   contact_points: int = 0      # K inner samples (the kinematics table's n_contact)
   min_spread: float = 1e-3
+  # Lower bound on the approach normal's z (assign.limit_approach): -1 = any
+  # direction (the paper); 0 = never from below the object (a table is there).
+  min_approach_z: float = -1.0
 
 
 def nearest_targets(tips: jax.Array, points: jax.Array,
@@ -343,7 +346,8 @@ def solve_map(kin: kin_lib.HandKinematics, points: jax.Array, normals: jax.Array
   points = jnp.where(valid[:, None], points, 0.0)
   normals = jnp.where(valid[:, None], normals, 0.0)
   a = assign_lib.assign_fingers(points, normals, valid, kin.n_fingers,
-                                kin.spec.thumb_index, params.min_spread)
+                                kin.spec.thumb_index, params.min_spread,
+                                params.min_approach_z)
   h0 = init_lib.initial_pose(kin, a, params.standoff)
   out = solve(kin, h0, points, normals, valid, a.masks, params, sdf)
   out.update(h0=h0, masks=a.masks, status=a.status)

@@ -286,3 +286,33 @@ def test_limit_touching_target_converges_in_12_iterations():
   assert np.all(np.diff(hist) <= 1e-6), hist     # LM keeps only improvements
   assert res < 1e-5, (res, old)
   assert old > 1e-5, old          # the stall this test guards against (0.14 mm)
+
+
+def test_limit_approach_tilts_downward_normals_only():
+  down_and_out = jnp.array([0.6, 0.0, -0.8])
+  t = np.asarray(assign.limit_approach(down_and_out, 0.3))
+  np.testing.assert_allclose(t, [np.sqrt(1 - 0.09), 0.0, 0.3], atol=1e-6)  # heading kept
+  np.testing.assert_allclose(np.asarray(assign.limit_approach(jnp.array([0.0, 0.0, -1.0]), 0.0)),
+                             [1.0, 0.0, 0.0], atol=1e-6)  # straight down: side, along +x
+  up = jnp.array([0.0, 0.6, 0.8])
+  np.testing.assert_allclose(np.asarray(assign.limit_approach(up, 0.3)), up)
+  np.testing.assert_allclose(np.asarray(assign.limit_approach(down_and_out, -1.0)),
+                             down_and_out)
+
+
+def test_a_bottom_region_is_not_approached_from_below():
+  # The underside of a 6 cm disc at z = 0 (outward normal -z).
+  rng = np.random.default_rng(7)
+  r, phi = 0.03 * np.sqrt(rng.uniform(size=200)), rng.uniform(0, 2 * np.pi, 200)
+  pts = np.stack([r * np.cos(phi), r * np.sin(phi), np.zeros(200)], 1).astype(np.float32)
+  nrm = np.tile([0.0, 0.0, -1.0], (200, 1)).astype(np.float32)
+  valid = np.ones(200, bool)
+  for min_z, palm_up in ((-1.0, True), (0.3, False)):
+    a = assign.assign_fingers(pts, nrm, valid, 5, 0, min_approach_z=min_z)
+    palm_normal_z = float(np.asarray(a.frame)[2, 2])  # palm normal = -approach normal
+    assert (palm_normal_z > 0.99) == palm_up, (min_z, palm_normal_z)
+  kin = kinematics.load_kinematics("allegro")
+  params = solver.SolverParams(iterations=3, min_approach_z=0.3)
+  out = jax.jit(lambda p, n, v: solver.solve_map(kin, p, n, v, params))(pts, nrm, valid)
+  assert np.all(np.isfinite(np.asarray(out["h"])))
+  assert float(np.asarray(out["h0"])[2]) > 0.0  # the wrist starts above the region

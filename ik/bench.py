@@ -240,6 +240,40 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
   return results
 
 
+def approach_sweep(maps_dir, objects_dir, values=(-1.0, 0.0, 0.3),
+                   hand: str = "shadow", rows: int = 100000) -> list[dict]:
+  """Residual, Cov.@5mm and hand points below the table vs `min_approach_z`.
+
+  It runs on an existing contact_maps.npz and its objects, at 12 iterations with
+  the fingertip objective, and prints one line per value.
+  """
+  from second_grasp_jax.ik import kinematics, metrics, solver
+  meshes, maps, source = _given_maps(maps_dir, objects_dir, rows)
+  P, N, V = maps["points"], maps["normals"], maps["valid"]
+  print(f"{len(meshes)} rows from {source}, hand {hand}")
+  kin = kinematics.load_kinematics(hand)
+  out_rows = []
+  for mz in values:
+    fn = solver.batched_solver(kin, solver.SolverParams(iterations=12,
+                                                        min_approach_z=float(mz)))
+    out = fn(P, N, V)
+    cov = metrics.coverage_batch(hand, meshes, np.asarray(out["h"]))
+    res = 1000 * np.asarray(out["residual"])
+    row = {"min_approach_z": float(mz), "rows": len(meshes),
+           "residual_mm": float(res.mean()), "residual_mm_median": float(np.median(res)),
+           "cov5": cov["cov5"], "inside": cov["inside"],
+           "below_table": cov["below_table"],
+           "rows_with_points_below_table": float(100 * np.mean(
+               [r["below_table"] > 0 for r in cov["per_row"]]))}
+    out_rows.append(row)
+    print(f"min_approach_z {mz:+.1f}: residual {row['residual_mm']:.3f} mm mean / "
+          f"{row['residual_mm_median']:.3f} median, Cov@5mm {row['cov5']:.2f}%, "
+          f"inside {row['inside']:.2f}%, below table {row['below_table']:.2f}% of "
+          f"points, rows with points below {row['rows_with_points_below_table']:.1f}%",
+          flush=True)
+  return out_rows
+
+
 def _fmt_pct(v) -> str:
   return "n/a" if v is None else f"{v:.2f}"
 
@@ -312,11 +346,19 @@ def main(argv=None) -> int:
                  help="use this folder's contact_maps.npz (first --objects rows)")
   p.add_argument("--objects-dir", default=None,
                  help="objects folder (manifest.json) the --maps rows refer to")
+  p.add_argument("--approach-sweep", type=float, nargs="*", default=None,
+                 metavar="MIN_Z", help="with --maps/--objects-dir: residual, "
+                 "coverage and points below the table per min_approach_z value "
+                 "(default -1 0 0.3); prints only")
   p.add_argument("--throughput-only", action="store_true",
                  help="only poses/s at 12 iterations (JSON only, no table)")
   p.add_argument("--json", default="docs/results/ik.json")
   p.add_argument("--md", default="docs/benchmarks/ik.md")
   a = p.parse_args(argv)
+  if a.approach_sweep is not None:
+    approach_sweep(a.maps, a.objects_dir, a.approach_sweep or (-1.0, 0.0, 0.3),
+                   rows=a.objects or 100000)
+    return 0
   n = a.objects or (20 if a.quick else 100)
   run(n_objects=n, quick=a.quick, seed=a.seed,
       mink_rows=a.mink_rows or (10 if a.quick else 30), throughput_batch=a.batch,

@@ -236,8 +236,10 @@ class LiftEnv:
       try:
         import mujoco_warp  # noqa: F401  pylint: disable=g-import-not-at-top,unused-import
       except ImportError as e:
-        raise ValueError("env.impl='warp' needs MuJoCo Warp (pip install "
-                         "mujoco-warp, GPU only); use impl='jax' here") from e
+        raise ValueError(
+            "env.impl='warp' needs MuJoCo Warp, which needs warp-lang: pip "
+            "install -e '.[warp]' (warp-lang==1.19.0; fast on a GPU, also runs "
+            f"on the CPU), or use impl='jax' ({type(e).__name__}: {e})") from e
     self._mjx_model = mjx.put_model(self._mj_model, impl=config.impl)
     self._n_substeps = int(round(config.ctrl_dt / config.sim_dt))
     self.row_names: list[str] = []

@@ -65,9 +65,56 @@ def below_table(mesh: trimesh.Trimesh, hand_points: np.ndarray,
   return float(100.0 * np.mean(np.asarray(hand_points)[:, 2] < floor - margin))
 
 
+_WORKER_MESHES: dict = {}
+
+
+def _mesh_key(mesh: trimesh.Trimesh) -> tuple:
+  import hashlib  # pylint: disable=g-import-not-at-top
+  v, f = np.ascontiguousarray(mesh.vertices), np.ascontiguousarray(mesh.faces)
+  return (v.shape, f.shape, hashlib.sha1(v.tobytes() + f.tobytes()).hexdigest())
+
+
+def _coverage_arrays(key, vertices, faces, hand_points) -> dict:
+  """`coverage` in a pool worker; meshes are rebuilt once per worker and kept."""
+  mesh = _WORKER_MESHES.get(key)
+  if mesh is None:
+    if len(_WORKER_MESHES) > 512:
+      _WORKER_MESHES.clear()
+    mesh = _WORKER_MESHES[key] = trimesh.Trimesh(vertices, faces, process=False)
+  return coverage(mesh, hand_points)
+
+
+@functools.lru_cache(maxsize=1)
+def _pool(workers: int):
+  """A process pool for the trimesh distance queries, kept for the process.
+
+  It uses "spawn" because forking a process that runs JAX threads can deadlock.
+  """
+  import atexit  # pylint: disable=g-import-not-at-top
+  import concurrent.futures  # pylint: disable=g-import-not-at-top
+  import multiprocessing  # pylint: disable=g-import-not-at-top
+  pool = concurrent.futures.ProcessPoolExecutor(
+      workers, mp_context=multiprocessing.get_context("spawn"))
+  atexit.register(pool.shutdown)
+  return pool
+
+
+def default_workers() -> int:
+  """Processes for coverage: the machine's cores, at most 16."""
+  import os  # pylint: disable=g-import-not-at-top
+  return max(1, min(os.cpu_count() or 1, 16))
+
+
 def coverage_batch(hand: str, meshes: list, h: np.ndarray,
-                   n_surface: int = 1024) -> dict:
+                   n_surface: int = 1024, workers: int | None = None) -> dict:
   """Mean coverage over rows: meshes[i] posed against hand configuration h[i].
+
+  The signed distances (trimesh, on the CPU) dominate the IK bench. With
+  workers > 1 the rows are spread over a process pool; the results do not
+  depend on it.
+
+  Args:
+    workers: processes (None: `default_workers()`).
 
   Returns:
     dict cov2, cov5, inside, below_table: means (%) over rows; per_row: list
@@ -75,7 +122,26 @@ def coverage_batch(hand: str, meshes: list, h: np.ndarray,
   """
   _, f = surface_kinematics(hand, n_surface)
   pts = np.asarray(f(np.asarray(h, np.float32)))
-  rows = [coverage(m, p) for m, p in zip(meshes, pts)]
+  workers = default_workers() if workers is None else int(workers)
+  rows = None
+  if workers > 1 and len(meshes) > 1:
+    chunk = max(1, len(meshes) // (4 * workers))
+    try:
+      # Plain arrays, not Trimesh objects: a Trimesh whose spatial index has
+      # been built arrives broken in the worker (trimesh 5.2.4, IndexError).
+      keys = [_mesh_key(m) for m in meshes]
+      verts = [np.asarray(m.vertices) for m in meshes]
+      faces = [np.asarray(m.faces) for m in meshes]
+      rows = list(_pool(workers).map(_coverage_arrays, keys, verts, faces, pts,
+                                     chunksize=chunk))
+    except Exception as e:  # pylint: disable=broad-except
+      # e.g. a __main__ that spawn cannot re-import (python - < script)
+      import warnings  # pylint: disable=g-import-not-at-top
+      warnings.warn(f"coverage: process pool failed ({type(e).__name__}: {e}); "
+                    "computing serially")
+      _pool.cache_clear()
+  if rows is None:
+    rows = [coverage(m, p) for m, p in zip(meshes, pts)]
   keys = rows[0].keys() if rows else ("cov2", "cov5", "inside", "below_table")
   out = {k: float(np.mean([r[k] for r in rows])) if rows else 0.0 for k in keys}
   out["per_row"] = rows

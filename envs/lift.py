@@ -101,6 +101,9 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
           # wrist hinge angles (rx, ry, rz); rx = pi turns the hands package's
           # palm-up zero pose palm-down, fingers along +x
           wrist_rot=(3.14159265, 0.0, 0.0),
+          # the hand is raised in worlds whose object would reach within this
+          # distance of its lowest geom (tall objects: bottles, hammers)
+          object_clearance=0.02,
       ),
       action=dict(
           wrist_pos_scale=0.01,   # m per control step
@@ -169,6 +172,8 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
     bad("reward.kappa_floor", "must be in [0, 1]")
   if len(cfg.hand_init.wrist_rot) != 3:
     bad("hand_init.wrist_rot", "needs 3 angles")
+  if not cfg.hand_init.object_clearance >= 0:
+    bad("hand_init.object_clearance", "must be >= 0 (m)")
 
 
 def wrist_fk(chain: scene_lib.WristChain, q: jax.Array):
@@ -364,6 +369,13 @@ class LiftEnv:
     ctrl = np.clip(ctrl, m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1])
     self._qpos0 = jnp.asarray(qpos, jnp.float32)
     self._ctrl0 = jnp.asarray(ctrl, jnp.float32)
+    # The open hand's lowest point above the table top (geom centre minus its
+    # bounding radius, conservative), for raising it over tall objects.
+    g = np.asarray(idx.hand_geoms)
+    self._hand_low = float(np.min(d.geom_xpos[g, 2] - m.geom_rbound[g]) - top)
+    z_slide = int(idx.wrist_qpos[2])
+    j = jnt_of_qpos[z_slide]
+    self._wrist_z_max = float(m.jnt_range[j][1]) if m.jnt_limited[j] else np.inf
     lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
     self._ctrl_lo = jnp.asarray(lo, jnp.float32)
     self._ctrl_hi = jnp.asarray(hi, jnp.float32)
@@ -425,6 +437,14 @@ class LiftEnv:
     qpos = qpos.at[idx.object_qpos + 3:idx.object_qpos + 7].set(obj_quat)
     qpos = qpos.at[idx.wrist_qpos[:2]].add(xy)  # the hand follows the object
     ctrl = self._ctrl0.at[idx.wrist_ctrl[:2]].add(xy)
+    # Raise the hand where the object's top would come within
+    # hand_init.object_clearance of the hand's lowest point (no start inside it).
+    lift = jnp.maximum(0.0, spawn_z + self._bank.top[row]
+                       + cfg.hand_init.object_clearance - (top + self._hand_low))
+    z = jnp.minimum(qpos[idx.wrist_qpos[2]] + lift, self._wrist_z_max)
+    qpos = qpos.at[idx.wrist_qpos[2]].set(z)
+    ctrl = ctrl.at[idx.wrist_ctrl[2]].set(
+        jnp.clip(z, self._ctrl_lo[idx.wrist_ctrl[2]], self._ctrl_hi[idx.wrist_ctrl[2]]))
     data = self._data0.replace(qpos=qpos, qvel=jnp.zeros_like(self._data0.qvel),
                                ctrl=ctrl)
     # Kinematics is all the observation needs (step runs the full pipeline);

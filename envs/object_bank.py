@@ -53,6 +53,7 @@ class ObjectBank:
     fingertip_targets: (K, F, 3) IK fingertip targets, object frame.
     geo: (K, P * GEO_PER_BOX) the geometry features x_geo (see `geo_features`).
     bottom: (K,) the lowest z of the proxies in the object frame (<= 0).
+    top: (K,) the highest z of the proxies in the object frame (>= 0).
     object_index: (K,) int32 row in the objects manifest.
     intent_index: (K,) int32 intent of this row.
   """
@@ -74,6 +75,7 @@ class ObjectBank:
   fingertip_targets: jax.Array
   geo: jax.Array
   bottom: jax.Array
+  top: jax.Array
   object_index: jax.Array
   intent_index: jax.Array
 
@@ -254,7 +256,8 @@ def _stack(rows: Sequence[Mapping[str, np.ndarray]]) -> ObjectBank:
       contact_points=col("contact_points"), contact_valid=col("contact_valid"),
       region=col("region"), pseudo_h=col("pseudo_h"),
       fingertip_targets=col("fingertip_targets"), geo=col("geo"),
-      bottom=col("bottom"), object_index=col("object_index", np.int32),
+      bottom=col("bottom"), top=col("top"),
+      object_index=col("object_index", np.int32),
       intent_index=col("intent_index", np.int32))
 
 
@@ -299,7 +302,8 @@ def make_row(name: str, collision: Mapping[str, Any], points: np.ndarray,
     raise ValueError(f"object {name!r}: its contact map has no valid point")
   if max_points is not None:
     points, valid = subsample_points(points, valid, max_points)
-  bottom = box_corners(c, q, h)[v > 0][..., 2].min()
+  corners_z = box_corners(c, q, h)[v > 0][..., 2]
+  bottom, top = corners_z.min(), corners_z.max()
   return dict(
       box_center=c, box_quat=q, box_half=h, box_valid=v, mass=np.float64(mass),
       com=com, inertia_diag=diag, inertia_quat=iquat,
@@ -311,6 +315,7 @@ def make_row(name: str, collision: Mapping[str, Any], points: np.ndarray,
       pseudo_h=np.asarray(pseudo_h, np.float64),
       fingertip_targets=np.asarray(fingertip_targets, np.float64),
       geo=geo_features(c, q, h, v), bottom=np.float64(min(bottom, 0.0)),
+      top=np.float64(max(top, 0.0)),
       object_index=np.int64(object_index), intent_index=np.int64(intent_index))
 
 

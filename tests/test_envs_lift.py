@@ -392,3 +392,26 @@ def test_warp_buffer_defaults_cover_a_scripted_grasp():
   assert counts["max_ncon"] > 8 and counts["max_nefc"] > 40  # the hand touched
   assert counts["max_ncon"] <= cfg.contacts_per_world, counts
   assert counts["max_nefc"] <= cfg.njmax, counts
+
+
+def test_the_hand_starts_clear_of_tall_objects(env):
+  """Worlds whose object reaches up to the open hand get the hand raised by the
+  difference (plus hand_init.object_clearance); short objects keep it."""
+  tall = env.bank.replace(top=env.bank.top + 0.10)  # 10 cm taller, same boxes
+  env_tall = lift.LiftEnv(env.config, bank=tall)
+  rows = jnp.arange(2)
+  keys = jax.random.split(jax.random.PRNGKey(0), 2)
+  reset = jax.jit(jax.vmap(env_tall.reset_with_object))
+  s = reset(keys, rows)
+  g = np.asarray(env.index.hand_geoms)
+  rbound = env.mj_model.geom_rbound[g]
+  hand_low = (np.asarray(s.data.geom_xpos)[:, g, 2] - rbound).min(axis=1)
+  obj_top = np.asarray(s.data.xpos[:, env.index.object_body, 2]) + np.asarray(tall.top)[:2]
+  np.testing.assert_allclose(hand_low, obj_top + env.config.hand_init.object_clearance,
+                             atol=2e-3)
+  wz = int(env.index.wrist_qpos[2])
+  np.testing.assert_allclose(np.asarray(s.data.ctrl)[:, env.index.wrist_ctrl[2]],
+                             np.asarray(s.data.qpos)[:, wz], atol=1e-6)
+  short = jax.jit(jax.vmap(env.reset_with_object))(keys, rows)
+  np.testing.assert_allclose(np.asarray(short.data.qpos)[:, wz],
+                             float(env._qpos0[wz]), atol=1e-6)  # pylint: disable=protected-access

@@ -3,6 +3,7 @@
     python -m second_grasp_jax.envs.bench                  # 1,024 / 4,096 / 16,384 worlds
     python -m second_grasp_jax.envs.bench --quick          # small CPU run
     python -m second_grasp_jax.envs.bench --worlds 64 --steps 20 --impl jax
+    python -m second_grasp_jax.envs.bench --impl warp jax   # both, warp the headline
     python -m second_grasp_jax.envs.bench --worlds 16384 --merge   # one count per call
 
 Each world count builds the Brax-wrapped env (vmap + episode bookkeeping +
@@ -70,6 +71,17 @@ def _time_rollout(reset, step, num_worlds: int, num_steps: int, action_size: int
       reset_and_compile_s=t_reset, rollout_compile_s=t_compile,
       mean_reward=float(jnp.mean(rewards)), nan_resets=float(jnp.sum(nan_resets)),
   ), state
+
+
+def default_impls(have_gpu: bool) -> list[str]:
+  """["warp", "jax"] on a GPU where MuJoCo Warp imports, else ["jax"]."""
+  if have_gpu:
+    try:
+      import mujoco_warp  # noqa: F401  pylint: disable=g-import-not-at-top,unused-import
+      return ["warp", "jax"]
+    except ImportError:
+      pass
+  return ["jax"]
 
 
 def bench_lift(args) -> dict:
@@ -164,25 +176,28 @@ def _markdown(report: dict) -> str:
       "# Environment throughput (MJX lift env)", "",
       f"Command: `{report['command']}`  ",
       f"Machine: {report['machine']}; jax devices {report['devices']}; "
-      f"impl={report['impl']}; measured {report['date']}; 1-minute load average "
+      f"impls {', '.join(report.get('by_impl') or [report['impl']])}; measured {report['date']}; 1-minute load average "
       f"at the end {report['load_average_1min']} (other jobs share a CPU machine).",
       "",
       f"Control at {1 / report['ctrl_dt']:.0f} Hz, {report['substeps']} substeps "
       f"of {report['sim_dt'] * 1000:.2f} ms; full reward, Brax episode + "
       "auto-reset wrappers; random actions; synthetic objects "
       f"({report['bank_rows']} bank rows).", "",
-      "| env | worlds | distinct objects | control steps/s | compile (s) | nan resets |",
-      "|---|---:|---:|---:|---:|---:|",
+      "| env | impl | worlds | distinct objects | control steps/s | compile (s) | nan resets |",
+      "|---|---|---:|---:|---:|---:|---:|",
   ]
-  for n, s in report["lift"].items():
-    lines.append(f"| {report['env']} | {n} | {s['distinct_objects']} | "
-                 f"{s['steps_per_s']:,.0f} | {s['rollout_compile_s']:.1f} | "
-                 f"{s['nan_resets']:.0f} |")
+  by_impl = report.get("by_impl") or {report["impl"]: {"lift": report["lift"]}}
+  for impl, entry in by_impl.items():
+    for n, s in entry["lift"].items():
+      lines.append(f"| {report['env']} | {impl} | {n} | {s['distinct_objects']} | "
+                   f"{s['steps_per_s']:,.0f} | {s['rollout_compile_s']:.1f} | "
+                   f"{s['nan_resets']:.0f} |")
   pg = report["playground"]
   if pg.get("ok"):
     for n, s in pg["results"].items():
-      lines.append(f"| Playground LeapCubeReorient (peer) | {n} | 1 | "
-                   f"{s['steps_per_s']:,.0f} | {s['rollout_compile_s']:.1f} | - |")
+      lines.append(f"| Playground LeapCubeReorient (peer) | {pg.get('impl', '')} | "
+                   f"{n} | 1 | {s['steps_per_s']:,.0f} | "
+                   f"{s['rollout_compile_s']:.1f} | - |")
   else:
     lines += ["", f"Playground LeapCubeReorient (peer) was not run: {pg['error']}"]
   lines += ["", "Numbers are only those this command produced on the machine named "
@@ -196,7 +211,11 @@ def main(argv=None) -> int:
   parser.add_argument("--worlds", type=int, nargs="+", default=[1024, 4096, 16384])
   parser.add_argument("--steps", type=int, default=100)
   parser.add_argument("--objects", type=int, default=512)
-  parser.add_argument("--impl", default="jax", choices=("jax", "warp"))
+  parser.add_argument("--impl", nargs="+", default=None, choices=("jax", "warp"),
+                      help="one or more MJX impls, timed one after the other in "
+                      "this process (default: warp then jax where MuJoCo Warp "
+                      "imports and a GPU is visible, else jax); the first is the "
+                      "headline and the peer's impl")
   parser.add_argument("--playground-worlds", type=int, default=4096)
   parser.add_argument("--no-playground", action="store_true")
   parser.add_argument("--quick", action="store_true",
@@ -215,11 +234,15 @@ def main(argv=None) -> int:
   from second_grasp_jax import io  # pylint: disable=g-import-not-at-top
   import jax  # pylint: disable=g-import-not-at-top
 
-  lift_report = bench_lift(args)
-  pg = ({"ok": False, "error": "skipped (--no-playground)"} if args.no_playground
-        else bench_playground(args.playground_worlds, args.steps, args.impl))
-  cfg = lift_report["config"]
   gpu = next((d.device_kind for d in jax.devices() if d.platform == "gpu"), None)
+  impls = args.impl or default_impls(gpu is not None)
+  by_impl = {}
+  for impl in impls:
+    by_impl[impl] = bench_lift(argparse.Namespace(**{**vars(args), "impl": impl}))
+  lift_report = by_impl[impls[0]]
+  pg = ({"ok": False, "error": "skipped (--no-playground)"} if args.no_playground
+        else bench_playground(args.playground_worlds, args.steps, impls[0]))
+  cfg = lift_report["config"]
   report = {
       "gpu": gpu,
       "cpu": f"{_cpu_model()} ({os.cpu_count()} cores)",
@@ -229,7 +252,7 @@ def main(argv=None) -> int:
       "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
       "command": "python -m second_grasp_jax.envs.bench " + " ".join(
           sys.argv[1:] if argv is None else argv),
-      "env": args.env, "impl": args.impl, "steps": args.steps,
+      "env": args.env, "impl": impls[0], "steps": args.steps,
       "ctrl_dt": cfg["ctrl_dt"], "sim_dt": cfg["sim_dt"],
       "substeps": round(cfg["ctrl_dt"] / cfg["sim_dt"]),
       "bank_rows": lift_report["bank_rows"],
@@ -240,6 +263,10 @@ def main(argv=None) -> int:
           {n: s["steps_per_s"] for n, s in pg["results"].items()} if pg.get("ok")
           else {str(args.playground_worlds): None}),
       "lift": lift_report["results"], "playground": pg,
+      "by_impl": {impl: {"control_steps_per_s": {n: st["steps_per_s"] for n, st
+                                                  in r["results"].items()},
+                         "lift": r["results"], "distinct_objects": r["distinct"]}
+                  for impl, r in by_impl.items()},
       "config": cfg,
   }
   out_json = pathlib.Path(args.out_json)
@@ -255,6 +282,15 @@ def main(argv=None) -> int:
                                        for n, s in report["lift"].items()}
       report["distinct_objects"] = max(s["distinct_objects"]
                                        for s in report["lift"].values())
+      for impl, entry in old.get("by_impl", {}).items():
+        mine = report["by_impl"].setdefault(impl, {"lift": {}})
+        lift_rows = dict(sorted({**entry.get("lift", {}), **mine["lift"]}.items(),
+                                key=lambda kv: int(kv[0])))
+        mine.update(lift=lift_rows, control_steps_per_s={
+            n: st["steps_per_s"] for n, st in lift_rows.items()},
+            distinct_objects=max(st["distinct_objects"] for st in lift_rows.values()))
+      report["by_impl"][report["impl"]]["lift"] = report["lift"]
+      report["by_impl"][report["impl"]]["control_steps_per_s"] = report["control_steps_per_s"]
       if not pg.get("ok") and old.get("playground", {}).get("ok"):
         report["playground"] = old["playground"]
         report["playground_leap_steps_per_s"] = old["playground_leap_steps_per_s"]

@@ -7,13 +7,15 @@ OUT=${OUT:-gpu_out}; mkdir -p "$OUT"
 job=${1:?job}; shift || true
 log() { echo "[$(date +%T)] $*"; }
 case "$job" in
-  env)   # env IMPL WORLDS... : control steps/s of the full env
-    impl=$1; shift
+  env)   # env "IMPL [IMPL]" WORLDS... : control steps/s of the full env, e.g.
+         # env "warp jax" 1024 4096 16384 (both impls into one env.json)
+    impl=$1; shift; tag=${impl// /_}
     for w in "$@"; do
       log "env impl=$impl worlds=$w"
-      timeout ${ENV_S:-200} python3 -m second_grasp_jax.envs.bench --impl "$impl" --worlds "$w" \
-        ${PG:---no-playground} --merge --out-json "$OUT/env_$impl.json" --out-md "$OUT/env_$impl.md" \
-        2>&1 | grep -v '^Module' | tail -15
+      # shellcheck disable=SC2086  # $impl holds one or more impl names
+      timeout ${ENV_S:-200} python3 -m second_grasp_jax.envs.bench --impl $impl --worlds "$w" \
+        ${PG:---no-playground} --merge --out-json "$OUT/env_$tag.json" --out-md "$OUT/env_$tag.md" \
+        2>&1 | grep -v '^Module\|warn_overflow' | tail -15
     done ;;
   ik)  # poses/s first (about a minute), then the full table (over 4 min on a GPU host)
     log ik-throughput; timeout 180 python3 -m second_grasp_jax.ik.bench --throughput-only \

@@ -73,6 +73,31 @@ def _time_rollout(reset, step, num_worlds: int, num_steps: int, action_size: int
   ), state
 
 
+def _impl_entry(lift: dict) -> dict:
+  """{"lift", "control_steps_per_s", "distinct_objects"} of one impl's
+  world-count -> stats table, world counts in increasing order."""
+  lift = dict(sorted(lift.items(), key=lambda kv: int(kv[0])))
+  return {"lift": lift,
+          "control_steps_per_s": {n: st["steps_per_s"] for n, st in lift.items()},
+          "distinct_objects": max((st["distinct_objects"] for st in lift.values()),
+                                  default=0)}
+
+
+def merge_previous(report: dict, old: dict) -> None:
+  """Adds to `report` (in place) the world counts and peer run of an earlier
+  report of the same machine, headline impl, env and step count."""
+  if not all(old.get(k) == report[k] for k in ("machine", "impl", "env", "steps")):
+    return
+  # Reports from before by_impl hold one impl's table under "lift".
+  old_by_impl = old.get("by_impl") or {old["impl"]: {"lift": old.get("lift", {})}}
+  for impl, entry in old_by_impl.items():
+    mine = report["by_impl"].get(impl, {"lift": {}})
+    report["by_impl"][impl] = _impl_entry({**entry.get("lift", {}), **mine["lift"]})
+  if not report["playground"].get("ok") and old.get("playground", {}).get("ok"):
+    report["playground"] = old["playground"]
+    report["playground_leap_steps_per_s"] = old["playground_leap_steps_per_s"]
+
+
 def default_impls(have_gpu: bool) -> list[str]:
   """["warp", "jax"] on a GPU where MuJoCo Warp imports, else ["jax"]."""
   if have_gpu:
@@ -256,17 +281,11 @@ def main(argv=None) -> int:
       "ctrl_dt": cfg["ctrl_dt"], "sim_dt": cfg["sim_dt"],
       "substeps": round(cfg["ctrl_dt"] / cfg["sim_dt"]),
       "bank_rows": lift_report["bank_rows"],
-      "distinct_objects": lift_report["distinct"],
-      "control_steps_per_s": {n: s["steps_per_s"]
-                              for n, s in lift_report["results"].items()},
       "playground_leap_steps_per_s": (
           {n: s["steps_per_s"] for n, s in pg["results"].items()} if pg.get("ok")
           else {str(args.playground_worlds): None}),
-      "lift": lift_report["results"], "playground": pg,
-      "by_impl": {impl: {"control_steps_per_s": {n: st["steps_per_s"] for n, st
-                                                  in r["results"].items()},
-                         "lift": r["results"], "distinct_objects": r["distinct"]}
-                  for impl, r in by_impl.items()},
+      "playground": pg,
+      "by_impl": {impl: _impl_entry(r["results"]) for impl, r in by_impl.items()},
       "config": cfg,
   }
   out_json = pathlib.Path(args.out_json)
@@ -275,25 +294,9 @@ def main(argv=None) -> int:
       old = json.loads(out_json.read_text())
     except (OSError, ValueError):
       old = {}
-    if all(old.get(k) == report[k] for k in ("machine", "impl", "env", "steps")):
-      report["lift"] = {**old.get("lift", {}), **report["lift"]}
-      report["lift"] = dict(sorted(report["lift"].items(), key=lambda kv: int(kv[0])))
-      report["control_steps_per_s"] = {n: s["steps_per_s"]
-                                       for n, s in report["lift"].items()}
-      report["distinct_objects"] = max(s["distinct_objects"]
-                                       for s in report["lift"].values())
-      for impl, entry in old.get("by_impl", {}).items():
-        mine = report["by_impl"].setdefault(impl, {"lift": {}})
-        lift_rows = dict(sorted({**entry.get("lift", {}), **mine["lift"]}.items(),
-                                key=lambda kv: int(kv[0])))
-        mine.update(lift=lift_rows, control_steps_per_s={
-            n: st["steps_per_s"] for n, st in lift_rows.items()},
-            distinct_objects=max(st["distinct_objects"] for st in lift_rows.values()))
-      report["by_impl"][report["impl"]]["lift"] = report["lift"]
-      report["by_impl"][report["impl"]]["control_steps_per_s"] = report["control_steps_per_s"]
-      if not pg.get("ok") and old.get("playground", {}).get("ok"):
-        report["playground"] = old["playground"]
-        report["playground_leap_steps_per_s"] = old["playground_leap_steps_per_s"]
+    merge_previous(report, old)
+  # The issue's headline keys: the first impl's table.
+  report.update(report["by_impl"][report["impl"]])
   io.write_json(out_json, report)
   io.write_text(pathlib.Path(args.out_md), _markdown(report))
   print(json.dumps({k: report[k] for k in ("gpu", "control_steps_per_s",

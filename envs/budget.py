@@ -14,38 +14,10 @@ against them.
 
 from __future__ import annotations
 
-import copy
 from typing import Iterable
 
 import mujoco
 import numpy as np
-
-
-def c_model_for_row(env, row: int) -> mujoco.MjModel:
-  """A copy of `env.mj_model` that holds bank row `row` as its object.
-
-  It writes the same fields as `object_bank.write_object` does for MJX: box
-  sizes and poses, mass and inertia. `mj_setConst` then recomputes the derived
-  constants.
-  """
-  m = copy.deepcopy(env.mj_model)
-  bank, idx = env.bank, env.index
-  g = np.asarray(idx.object_geoms)
-  m.geom_size[g] = np.asarray(bank.box_half[row])
-  m.geom_pos[g] = np.asarray(bank.box_center[row])
-  m.geom_quat[g] = np.asarray(bank.box_quat[row])
-  m.geom_rbound[g] = np.linalg.norm(m.geom_size[g], axis=-1)
-  b = int(idx.object_body)
-  m.body_mass[b] = float(bank.mass[row])
-  m.body_inertia[b] = np.asarray(bank.inertia_diag[row])
-  m.body_ipos[b] = np.asarray(bank.com[row])
-  m.body_iquat[b] = np.asarray(bank.inertia_quat[row])
-  # The compiled object body has its inertial frame on the body frame; a bank
-  # row moves it, so C must stop taking that shortcut.
-  m.body_sameframe[b] = 0
-  m.body_simple[b] = 0
-  mujoco.mj_setConst(m, mujoco.MjData(m))
-  return m
 
 
 def squeeze(m: mujoco.MjModel, env, steps: int = 300) -> tuple[int, int]:
@@ -100,6 +72,6 @@ def squeeze_counts(env, rows: Iterable[int], steps: int = 300) -> dict:
   Returns:
     {"max_ncon": int, "max_nefc": int, "rows": {row: (ncon, nefc)}}.
   """
-  per_row = {int(r): squeeze(c_model_for_row(env, int(r)), env, steps) for r in rows}
+  per_row = {int(r): squeeze(env.mj_model_for_row(int(r)), env, steps) for r in rows}
   return {"max_ncon": max(c for c, _ in per_row.values()),
           "max_nefc": max(e for _, e in per_row.values()), "rows": per_row}

@@ -15,6 +15,7 @@ actuators' control ranges.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 from flax import struct
@@ -60,6 +61,12 @@ def _tree_replace(base, attr, val):
     return base.replace(**{attr[0]: val})
   return base.replace(**{attr[0]: _tree_replace(getattr(base, attr[0]), attr[1:],
                                                 val)})
+
+
+# Model fields `world_model` writes per row that a MuJoCo (C) copy needs; the
+# rest (subtree mass, invweights) is recomputed by mj_setConst.
+_ROW_FIELDS = ("geom_size", "geom_pos", "geom_quat", "geom_rbound", "body_mass",
+               "body_inertia", "body_ipos", "body_iquat")
 
 
 def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
@@ -405,6 +412,25 @@ class LiftEnv:
     return bank_lib.write_object(self._mjx_model, self._bank, row,
                                  self._idx.object_geoms, self._idx.object_body,
                                  self._idx.object_dof)
+
+  def mj_model_for_row(self, row: int) -> mujoco.MjModel:
+    """A MuJoCo (C) copy of the scene holding bank row `row` as its object.
+
+    The object fields come from `world_model`, the one place that writes a
+    row into a model; `mj_setConst` recomputes what derives from them. For
+    rendering a world and for C-side checks (`envs.budget`).
+    """
+    world = self.world_model(jnp.asarray(row, jnp.int32))
+    m = copy.deepcopy(self._mj_model)
+    for field in _ROW_FIELDS:
+      getattr(m, field)[:] = np.asarray(getattr(world, field))
+    # The compiled object body has its inertial frame on the body frame; a bank
+    # row moves it, so C must stop taking that shortcut.
+    b = int(self._idx.object_body)
+    m.body_sameframe[b] = 0
+    m.body_simple[b] = 0
+    mujoco.mj_setConst(m, mujoco.MjData(m))
+    return m
 
   # --------------------------------------------------------------------------
   # Reset / step.

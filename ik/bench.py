@@ -356,6 +356,8 @@ def main(argv=None) -> int:
   p.add_argument("--md", default="docs/benchmarks/ik.md")
   a = p.parse_args(argv)
   if a.approach_sweep is not None:
+    if not (a.maps and a.objects_dir):
+      p.error("--approach-sweep needs --maps and --objects-dir")
     approach_sweep(a.maps, a.objects_dir, a.approach_sweep or (-1.0, 0.0, 0.3),
                    rows=a.objects or 100000)
     return 0

@@ -129,11 +129,11 @@ def coverage_batch(hand: str, meshes: list, h: np.ndarray,
     try:
       # Plain arrays, not Trimesh objects: a Trimesh whose spatial index has
       # been built arrives broken in the worker (trimesh 5.2.4, IndexError).
-      keys = [_mesh_key(m) for m in meshes]
+      mesh_keys = [_mesh_key(m) for m in meshes]
       verts = [np.asarray(m.vertices) for m in meshes]
       faces = [np.asarray(m.faces) for m in meshes]
-      rows = list(_pool(workers).map(_coverage_arrays, keys, verts, faces, pts,
-                                     chunksize=chunk))
+      rows = list(_pool(workers).map(_coverage_arrays, mesh_keys, verts, faces,
+                                     pts, chunksize=chunk))
     except Exception as e:  # pylint: disable=broad-except
       # e.g. a __main__ that spawn cannot re-import (python - < script)
       import warnings  # pylint: disable=g-import-not-at-top

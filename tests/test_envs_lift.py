@@ -6,6 +6,8 @@ compile dominates); every MJX test reuses them.
 """
 
 import json
+import os
+import sys
 
 import jax
 import jax.numpy as jnp
@@ -15,6 +17,9 @@ import pytest
 
 from second_grasp_jax import envs
 from second_grasp_jax.envs import lift, object_bank, scene
+
+sys.path.insert(0, os.path.dirname(__file__))
+from test_envs_rewards import np_box_sdf, np_task  # noqa: E402  float64 references
 
 WORLDS = 3
 EPISODE = 20
@@ -178,38 +183,15 @@ def _np_reference(env, before, action, after, w):
   tips_obj = (tips - obj_p) @ rot
   pts, valid = f64(bank.contact_points[row]), f64(bank.contact_valid[row]) > 0
   region = np.linalg.norm(tips_obj[:, None] - pts[None], axis=-1)[:, valid].min(1)
-  sdf = []
-  for p in tips_obj:
-    best = np.inf
-    for k in range(bank.max_boxes):
-      if f64(bank.box_valid[row])[k] == 0:
-        continue
-      bq = f64(bank.box_quat[row, k])
-      br = np.zeros(9)
-      mujoco.mju_quat2Mat(br, bq)
-      local = br.reshape(3, 3).T @ (p - f64(bank.box_center[row, k]))
-      q = np.abs(local) - f64(bank.box_half[row, k])
-      best = min(best, np.linalg.norm(np.maximum(q, 0)) + min(q.max(), 0))
-    sdf.append(best)
+  sdf = [np_box_sdf(p, f64(bank.box_center[row]), f64(bank.box_quat[row]),
+                    f64(bank.box_half[row]), f64(bank.box_valid[row]) > 0)
+         for p in tips_obj]
   on = (np.array(sdf) < cfg.reward.touch_threshold) & (region < cfg.reward.region_threshold)
   b = float(on.sum() >= cfg.reward.min_fingertips)
   palm = f64(after.data.site_xpos[w])[idx.palm_site]
   goal = f64(after.info["goal"][w])
-  fd = min(np.linalg.norm(tips - obj_p, axis=1).sum(), 3.0)
-  pd = min(np.linalg.norm(palm - obj_p), 0.5)
-  gd = np.linalg.norm(obj_p - goal)
-  gate = float(fd <= 0.6 and pd <= 0.12)
-  lift_r = 0.0
-  if obj_p[2] >= 0.63:
-    lift_r = 0.1 + 0.1 * float(action[w, 2])
-  if obj_p[2] >= 0.80:
-    lift_r = 0.2
-  return {
-      "pose": 0.55 * kappa * track, "contact": 0.25 * b * track,
-      "approach": -0.5 * fd - pd, "lift": gate * lift_r,
-      "goal": gate * (0.9 - 2 * gd),
-      "bonus": gate * (1 / (1 + 10 * gd) if gd <= 0.05 else 0.0),
-  }, track
+  task = np_task(tips, palm, obj_p, goal, float(action[w, 2]))
+  return {"pose": 0.55 * kappa * track, "contact": 0.25 * b * track, **task}, track
 
 
 def test_reward_terms_match_numpy_on_recorded_states(env, random_rollout):

@@ -24,11 +24,6 @@ import tempfile
 
 import numpy as np
 
-# Model fields the env may change per world (object proxies), copied from the
-# world's MJX model into the MuJoCo model before rendering.
-_GEOM_FIELDS = ("geom_size", "geom_pos", "geom_quat", "geom_rbound", "geom_rgba")
-
-
 def gl_backend() -> str:
   """MUJOCO_GL for the child: "egl" or "osmesa" where its library loads, else
   "disable". With MUJOCO_GL=egl and no libEGL, `import mujoco` itself fails,
@@ -49,8 +44,8 @@ def render_rollout(env, qpos: np.ndarray, row: int | None, stem: pathlib.Path,
   """Writes `<stem>.mp4` (or .gif) of one recorded episode; returns its path.
 
   Args:
-    env: the evaluated env (needs `mj_model`; `world_model(row)` if objects
-      differ per world).
+    env: the evaluated env (needs `mj_model`; `mj_model_for_row(row)` if
+      objects differ per world).
     qpos: `(T, nq)` the episode's joint positions.
     row: the episode's bank row (None: the model as it is).
     stem: output path without suffix.
@@ -63,15 +58,10 @@ def render_rollout(env, qpos: np.ndarray, row: int | None, stem: pathlib.Path,
   model = getattr(env, "mj_model", None)
   if model is None:
     raise ValueError("env has no mj_model: nothing to render")
-  model = model.__copy__() if hasattr(model, "__copy__") else model
-  if row is not None and hasattr(env, "world_model"):
-    import jax.numpy as jnp
-    world = env.world_model(jnp.asarray(row, jnp.int32))
-    for field in _GEOM_FIELDS:
-      if hasattr(world, field) and hasattr(model, field):
-        value = np.asarray(getattr(world, field))
-        if value.shape == getattr(model, field).shape:
-          getattr(model, field)[:] = value
+  if row is not None and hasattr(env, "mj_model_for_row"):
+    model = env.mj_model_for_row(row)
+  else:
+    model = model.__copy__() if hasattr(model, "__copy__") else model
   stem = pathlib.Path(stem)
   stem.parent.mkdir(parents=True, exist_ok=True)
   h, w = (int(v) for v in cfg.eval.video_size)

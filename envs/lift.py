@@ -128,6 +128,10 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
           # weights of the terms in the total (the paper: all 1)
           pose=1.0, contact=1.0, approach=1.0, lift=1.0, goal=1.0, bonus=1.0,
       ),
+      # Domain randomisation, drawn per world at reset (a world keeps it across
+      # auto-resets, as it keeps its object): the object's mass (and inertia)
+      # times a log-uniform factor in [lo, hi]; (1, 1): the objects as made.
+      randomize=dict(mass_scale=(1.0, 1.0)),
       success=dict(radius=0.05, hold_steps=20),
       bounds=dict(table_margin=0.0, z_min=0.5, z_max=2.0, hand_radius=1.2,
                   max_speed=50.0),
@@ -181,6 +185,9 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
     bad("hand_init.wrist_rot", "needs 3 angles")
   if not cfg.hand_init.object_clearance >= 0:
     bad("hand_init.object_clearance", "must be >= 0 (m)")
+  ms = tuple(cfg.randomize.mass_scale)
+  if len(ms) != 2 or not 0 < ms[0] <= ms[1]:
+    bad("randomize.mass_scale", "needs (lo, hi) with 0 < lo <= hi")
 
 
 def wrist_fk(chain: scene_lib.WristChain, q: jax.Array):
@@ -407,11 +414,18 @@ class LiftEnv:
   # --------------------------------------------------------------------------
   # Per-world model.
 
-  def world_model(self, row: jax.Array) -> mjx.Model:
-    """The MJX model holding bank row `row` as its object."""
+  def world_model(self, row: jax.Array,
+                  mass_scale: jax.Array | float = 1.0) -> mjx.Model:
+    """The MJX model holding bank row `row` as its object (mass times
+    `mass_scale`)."""
     return bank_lib.write_object(self._mjx_model, self._bank, row,
                                  self._idx.object_geoms, self._idx.object_body,
-                                 self._idx.object_dof)
+                                 self._idx.object_dof, mass_scale)
+
+  def _draw_mass_scale(self, key: jax.Array) -> jax.Array:
+    """() log-uniform factor in `randomize.mass_scale`."""
+    lo, hi = (float(v) for v in self._config.randomize.mass_scale)
+    return jnp.exp(jax.random.uniform(key, (), minval=np.log(lo), maxval=np.log(hi)))
 
   def mj_model_for_row(self, row: int) -> mujoco.MjModel:
     """A MuJoCo (C) copy of the scene holding bank row `row` as its object.
@@ -446,8 +460,9 @@ class LiftEnv:
     cfg = self._config
     idx = self._idx
     row = jnp.asarray(row, jnp.int32)
-    rng, k_xy, k_yaw = jax.random.split(rng, 3)
-    model = self.world_model(row)
+    rng, k_xy, k_yaw, k_mass = jax.random.split(rng, 4)
+    mass_scale = self._draw_mass_scale(k_mass)
+    model = self.world_model(row, mass_scale)
     xy = jax.random.uniform(k_xy, (2,), minval=-cfg.spawn_xy_noise,
                             maxval=cfg.spawn_xy_noise)
     yaw = jax.random.uniform(k_yaw, (), minval=-cfg.spawn_yaw_noise,
@@ -484,6 +499,7 @@ class LiftEnv:
     info = {
         "rng": rng,
         "object_id": row,
+        "mass_scale": mass_scale,
         "goal": goal,
         "qpos0": qpos,
         "ctrl0": ctrl,
@@ -519,7 +535,7 @@ class LiftEnv:
     idx = self._idx
     info = dict(state.info)
     row = info["object_id"]
-    model = self.world_model(row)
+    model = self.world_model(row, info["mass_scale"])
     action = jnp.clip(jnp.nan_to_num(action), -1.0, 1.0)
     data = state.data
     ctrl = data.ctrl.at[self._action_to_ctrl].add(
@@ -678,7 +694,7 @@ class LiftEnv:
         ("fingertip_touch", (q["surface_dist"] < rc.touch_threshold).astype(
             jnp.float32)),
         ("ik_targets_rel_fingertips", (targets_world - q["tips"]).ravel()),
-        ("object_mass", b.mass[row][None]),
+        ("object_mass", (b.mass[row] * info["mass_scale"])[None]),
         ("hand_qvel", data.qvel[idx.hand_dof] * 0.1),
         ("success", info["success"][None]),
         ("hold_fraction", info["hold_steps"][None] / cfg.success.hold_steps),

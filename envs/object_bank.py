@@ -437,7 +437,7 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
 
 
 def write_object(model, bank: ObjectBank, row: jax.Array, geom_ids: np.ndarray,
-                 body_id: int, dof_adr: int):
+                 body_id: int, dof_adr: int, mass_scale: jax.Array | float = 1.0):
   """Returns `model` with bank row `row` as its object.
 
   Args:
@@ -446,11 +446,13 @@ def write_object(model, bank: ObjectBank, row: jax.Array, geom_ids: np.ndarray,
     row: () int32 bank row.
     geom_ids: (P,) the object's box geom ids (static numpy).
     body_id: the object's body id; dof_adr: its first dof.
+    mass_scale: () factor on the row's mass and inertia (same shape, another
+      density: the inertia scales with the mass, the inverse weights with 1/s).
   """
   half = bank.box_half[row]
   rbound = jnp.linalg.norm(half, axis=-1)
-  mass = bank.mass[row]
-  inv = bank.invweight[row]
+  mass = bank.mass[row] * mass_scale
+  inv = bank.invweight[row] / mass_scale
   fields = {
       "geom_size": model.geom_size.at[geom_ids].set(half),
       "geom_pos": model.geom_pos.at[geom_ids].set(bank.box_center[row]),
@@ -458,12 +460,13 @@ def write_object(model, bank: ObjectBank, row: jax.Array, geom_ids: np.ndarray,
       "geom_rbound": model.geom_rbound.at[geom_ids].set(rbound),
       "body_mass": model.body_mass.at[body_id].set(mass),
       "body_subtreemass": model.body_subtreemass.at[body_id].set(mass),
-      "body_inertia": model.body_inertia.at[body_id].set(bank.inertia_diag[row]),
+      "body_inertia": model.body_inertia.at[body_id].set(
+          bank.inertia_diag[row] * mass_scale),
       "body_ipos": model.body_ipos.at[body_id].set(bank.com[row]),
       "body_iquat": model.body_iquat.at[body_id].set(bank.inertia_quat[row]),
       "body_invweight0": model.body_invweight0.at[body_id].set(inv),
       "dof_invweight0": model.dof_invweight0.at[dof_adr:dof_adr + 6].set(
-          jnp.repeat(bank.dof_invweight[row], 3)),
+          jnp.repeat(bank.dof_invweight[row] / mass_scale, 3)),
   }
   aabb = getattr(model, "geom_aabb", None)
   if aabb is not None and aabb.ndim == 2 and aabb.shape[-1] == 6:

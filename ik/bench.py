@@ -150,9 +150,9 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
         mink_rows: int = 30, throughput_batch: int | None = None,
         n_surface: int = 1024, out_json="docs/results/ik.json",
         out_md="docs/benchmarks/ik.md", maps_dir=None, objects_dir=None,
-        throughput_only: bool = False) -> dict:
+        throughput_only: bool = False, merge: bool = False) -> dict:
   import jax
-  from second_grasp_jax.ik import kinematics, metrics, mink_peer, solver
+  from second_grasp_jax.ik import kinematics, metrics, solver
   if maps_dir:
     meshes, maps, source = _given_maps(maps_dir, objects_dir, n_objects)
     map_source = f"SGCR contact maps from {maps_dir}"
@@ -175,8 +175,18 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
   # (trimesh, CPU) are what a time limit cuts.
   results.update(throughput(P, N, V, on_gpu, dev.device_kind, throughput_batch, quick))
   if throughput_only:
-    from second_grasp_jax import io
-    io.write_json(out_json, results)
+    # Throughput and mink on this host only: no coverage loops, no table.
+    k = min(mink_rows, m)
+    fn = solver.batched_solver(kinematics.load_kinematics("shadow"),
+                               solver.SolverParams(iterations=12))
+    results.update(mink_compare(fn(P[:k], N[:k], V[:k]), P[:k], results))
+    if merge and pathlib.Path(out_json).exists():
+      results = merge_throughput(json.loads(pathlib.Path(out_json).read_text()),
+                                 results)
+      _write(results, out_json, out_md)
+    else:
+      from second_grasp_jax import io
+      io.write_json(out_json, results)
     return results
 
   variants = {str(it): solver.SolverParams(iterations=it) for it in ITERATIONS}
@@ -216,28 +226,69 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
             f"residual {row['residual_mm']:.3f} mm",
             flush=True)
 
-  # mink on the same targets (same masks and h0), CPU, one pose at a time.
-  k = min(mink_rows, m)
-  out = ours_12["shadow"]
-  kin = kinematics.load_kinematics("shadow")
-  _, mres, mdt = mink_peer.solve_rows(
-      kin.model, kin.spec.fingertip_sites, np.asarray(out["h0"])[:k], P[:k],
-      np.asarray(out["masks"])[:k], iterations=12, damping=0.02)
-  ours_res = np.asarray(out["residual"])[:k]
-  results["mink"] = {"s_per_pose": mdt, "residual_mm": float(1000 * mres.mean()),
-                     "residual_mm_median": float(1000 * np.median(mres)),
-                     "rows": k, "iterations": 12, "solver": "daqp",
-                     "version": "mink 1.3.0"}
-  results["ours_residual_mm"] = float(1000 * ours_res.mean())
-  results["ours_residual_mm_median"] = float(1000 * np.median(ours_res))
-  results["cpu_speedup_vs_mink"] = results["cpu_poses_per_s_12"] * mdt
-  print(f"mink: {mdt * 1e3:.1f} ms/pose, residual {1000 * mres.mean():.3f} mm "
-        f"(median {1000 * np.median(mres):.3f}); ours on the same rows "
-        f"{results['ours_residual_mm']:.3f} mm (median "
-        f"{results['ours_residual_mm_median']:.3f}); CPU throughput ratio "
-        f"{results['cpu_speedup_vs_mink']:.0f}x")
+  results.update(mink_compare(ours_12["shadow"], P, results,
+                              mink_rows=min(mink_rows, m)))
   _write(results, out_json, out_md)
   return results
+
+
+def mink_compare(ours: dict, P, results: dict, mink_rows: int | None = None) -> dict:
+  """mink on the rows of `ours` (same targets, masks and h0), CPU, serial.
+
+  Args:
+    ours: our 12-iteration Shadow solve ("h0", "masks", "residual") of k rows.
+    P: (>= k, N_POINTS, 3) the contact points of those rows.
+    results: holds cpu_poses_per_s_12 (and gpu_poses_per_s_12 on a GPU host).
+
+  Returns:
+    mink's figures, ours on the same rows and the throughput ratios.
+  """
+  from second_grasp_jax.ik import kinematics, mink_peer
+  k = len(np.asarray(ours["residual"])) if mink_rows is None else mink_rows
+  kin = kinematics.load_kinematics("shadow")
+  _, mres, mdt = mink_peer.solve_rows(
+      kin.model, kin.spec.fingertip_sites, np.asarray(ours["h0"])[:k], P[:k],
+      np.asarray(ours["masks"])[:k], iterations=12, damping=0.02)
+  ours_res = np.asarray(ours["residual"])[:k]
+  out = {"mink": {"s_per_pose": mdt, "residual_mm": float(1000 * mres.mean()),
+                  "residual_mm_median": float(1000 * np.median(mres)),
+                  "rows": k, "iterations": 12, "solver": "daqp",
+                  "version": "mink 1.3.0", "cpu": _cpu_model()},
+         "ours_residual_mm": float(1000 * ours_res.mean()),
+         "ours_residual_mm_median": float(1000 * np.median(ours_res)),
+         # poses/s ratio = our poses/s x mink's seconds per pose
+         "cpu_speedup_vs_mink": results["cpu_poses_per_s_12"] * mdt}
+  gpu = results.get("gpu_poses_per_s_12")
+  out["gpu_speedup_vs_mink"] = gpu * mdt if gpu else None
+  print(f"mink: {mdt * 1e3:.1f} ms/pose, residual {1000 * mres.mean():.3f} mm "
+        f"(median {1000 * np.median(mres):.3f}); ours on the same rows "
+        f"{out['ours_residual_mm']:.3f} mm (median "
+        f"{out['ours_residual_mm_median']:.3f}); throughput ratio CPU "
+        f"{out['cpu_speedup_vs_mink']:.0f}x"
+        + (f", GPU {out['gpu_speedup_vs_mink']:.0f}x" if gpu else ""), flush=True)
+  return out
+
+
+# What a --throughput-only run on a GPU host adds to a full (CPU) table.
+THROUGHPUT_KEYS = ("gpu_poses_per_s_12", "gpu_batch", "gpu_device",
+                   "gpu_speedup_vs_mink")
+
+
+def merge_throughput(full: dict, quick: dict) -> dict:
+  """The full table `full` with the GPU throughput of a --throughput-only run.
+
+  The full table's own CPU, mink and residual figures stay (they are what its
+  coverage rows were measured with); the GPU host's are kept beside them under
+  "gpu_host" (its CPU poses/s, its mink timing, the ratio on its CPU).
+  """
+  out = dict(full)
+  for key in THROUGHPUT_KEYS:
+    out[key] = quick.get(key)
+  out["gpu_host"] = {k: quick[k] for k in (
+      "device", "cpu", "jax", "cpu_poses_per_s_12", "cpu_batch", "mink",
+      "ours_residual_mm", "ours_residual_mm_median", "cpu_speedup_vs_mink")
+      if k in quick}
+  return out
 
 
 def approach_sweep(maps_dir, objects_dir, values=(-1.0, 0.0, 0.3),
@@ -329,6 +380,18 @@ def _write(results: dict, out_json, out_md) -> None:
       f"{results['cpu_speedup_vs_mink']:.0f}x.",
       "",
   ]
+  host = results.get("gpu_host")
+  if gpu and host and "mink" in host:
+    hm = host["mink"]
+    lines += [
+        f"GPU host ({host['device']}; CPU {host['cpu']}, jax {host['jax']}), "
+        f"`--throughput-only` run: mink there {hm['s_per_pose'] * 1e3:.1f} ms/pose "
+        f"on {hm['rows']} rows, residual {hm['residual_mm']:.3f} mm against ours "
+        f"{host['ours_residual_mm']:.3f} mm on the same rows; GPU throughput "
+        f"ratio {results['gpu_speedup_vs_mink']:.0f}x (GPU poses/s x mink's "
+        f"s/pose), CPU {host['cpu_poses_per_s_12']:.0f} poses/s there.",
+        "",
+    ]
   from second_grasp_jax import io as io_lib
   io_lib.write_text(out_md, "\n".join(lines))
 
@@ -352,6 +415,9 @@ def main(argv=None) -> int:
                  "(default -1 0 0.3); prints only")
   p.add_argument("--throughput-only", action="store_true",
                  help="only poses/s at 12 iterations (JSON only, no table)")
+  p.add_argument("--merge", action="store_true",
+                 help="with --throughput-only: put the GPU figures into the "
+                 "existing --json table and rewrite --md")
   p.add_argument("--json", default="docs/results/ik.json")
   p.add_argument("--md", default="docs/benchmarks/ik.md")
   a = p.parse_args(argv)
@@ -365,7 +431,7 @@ def main(argv=None) -> int:
   run(n_objects=n, quick=a.quick, seed=a.seed,
       mink_rows=a.mink_rows or (10 if a.quick else 30), throughput_batch=a.batch,
       out_json=a.json, out_md=a.md, maps_dir=a.maps, objects_dir=a.objects_dir,
-      throughput_only=a.throughput_only)
+      throughput_only=a.throughput_only, merge=a.merge)
   return 0
 
 

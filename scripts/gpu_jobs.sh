@@ -17,9 +17,11 @@ case "$job" in
         ${PG:---no-playground} --merge --out-json "$OUT/env_$tag.json" --out-md "$OUT/env_$tag.md" \
         2>&1 | grep -v '^Module\|warn_overflow' | tail -15
     done ;;
-  ik)  # poses/s first (about a minute), then the full table (over 4 min on a GPU host)
-    log ik-throughput; timeout 180 python3 -m second_grasp_jax.ik.bench --throughput-only \
-      --json "$OUT/ik_throughput.json" "$@" 2>&1 | tail -5
+  ik)  # GPU poses/s and mink on this host, merged into the tree's full (CPU) table
+    cp docs/results/ik.json "$OUT/ik.json"
+    log ik-throughput; timeout "${IK_S:-180}" python3 -m second_grasp_jax.ik.bench --throughput-only \
+      --objects 30 --merge --json "$OUT/ik.json" --md "$OUT/ik.md" "$@" 2>&1 | tail -5 ;;
+  ikfull)  # the whole table on this host (over 4 min on a GPU host)
     log ik; timeout "${IK_S:-300}" python3 -m second_grasp_jax.ik.bench --json "$OUT/ik.json" --md "$OUT/ik.md" "$@" \
       2>&1 | tail -30 ;;
   contact)

@@ -397,3 +397,33 @@ def test_the_hand_starts_clear_of_tall_objects(env):
   short = jax.jit(jax.vmap(env.reset_with_object))(keys, rows)
   np.testing.assert_allclose(np.asarray(short.data.qpos)[:, wz],
                              float(env._qpos0[wz]), atol=1e-6)  # pylint: disable=protected-access
+
+
+def test_mass_scale_matches_mujoco_on_the_scaled_body(env):
+  """world_model(row, s) equals MuJoCo C's own constants for mass/inertia x s."""
+  row, s = 1, 2.5
+  b, dof = int(env._idx.object_body), int(env._idx.object_dof)
+  m = env.mj_model_for_row(row)
+  m.body_mass[b] *= s
+  m.body_inertia[b] *= s
+  mujoco.mj_setConst(m, mujoco.MjData(m))
+  got = env.world_model(jnp.int32(row), s)
+  np.testing.assert_allclose(np.asarray(got.body_mass)[b], m.body_mass[b], rtol=1e-6)
+  np.testing.assert_allclose(np.asarray(got.body_inertia)[b], m.body_inertia[b],
+                             rtol=1e-6)
+  np.testing.assert_allclose(np.asarray(got.body_invweight0)[b],
+                             m.body_invweight0[b], rtol=1e-4)
+  np.testing.assert_allclose(np.asarray(got.dof_invweight0)[dof:dof + 6],
+                             m.dof_invweight0[dof:dof + 6], rtol=1e-4)
+
+
+def test_mass_scale_is_drawn_per_world_in_its_range():
+  e = envs.load("ShadowLift", config_overrides={**SMALL,
+                                                "randomize.mass_scale": (0.5, 3.0)})
+  keys = jax.random.split(jax.random.PRNGKey(0), 256)
+  s = np.asarray(jax.vmap(e._draw_mass_scale)(keys))
+  assert 0.5 <= s.min() < 0.6 and 2.7 < s.max() <= 3.0
+  assert abs(np.median(np.log(s)) - 0.5 * np.log(1.5)) < 0.15  # log-uniform
+  with pytest.raises(ValueError, match="randomize.mass_scale"):
+    envs.load("ShadowLift", config_overrides={**SMALL,
+                                              "randomize.mass_scale": (2.0, 1.0)})

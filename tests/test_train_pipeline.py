@@ -201,3 +201,14 @@ def test_report_reads_a_run_and_writes_the_results_schema(tmp_path):
   saved = io.read_json(out_json)
   assert "bench" in saved and "stale" not in saved
   assert "| test_seen | 95.0 |" in (tmp_path / "train.md").read_text()
+
+
+def test_time_budget_reruns_training_but_keeps_its_checkpoints():
+  short = config.load("cpu-smoke", ["train.max_minutes=5"])
+  longer = config.load("cpu-smoke", ["train.max_minutes=20"])
+  other = config.load("cpu-smoke", ["train.max_minutes=5", "ppo.num_envs=16"])
+  fp_s, fp_l = pipeline.fingerprints(short), pipeline.fingerprints(longer)
+  assert fp_s["ik"] == fp_l["ik"] and fp_s["train"] != fp_l["train"]
+  assert fp_s["eval"] != fp_l["eval"]
+  ck = lambda c: pipeline.checkpoint_fingerprint(c, pipeline.fingerprints(c)["ik"])
+  assert ck(short) == ck(longer) != ck(other)

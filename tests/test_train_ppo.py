@@ -191,3 +191,23 @@ def test_evaluate_writes_reports_per_split_category_and_intent(killed_and_resume
   md = (tmp_path / "eval.md").read_text()
   assert "| train |" in md and "per category" in md
   assert io.read_json(tmp_path / "eval.json")["splits"]["train"]["overall"]["episodes"] == 12
+
+
+def test_time_budget_stops_at_a_checkpoint_and_exports_it(tmp_path):
+  import json
+  cfg = config.load("cpu-smoke", OVERRIDES + ["train.max_minutes=1e-6"])
+  env = StandInGraspEnv()
+  result = ppo.train(env, cfg, tmp_path, fingerprint="fp")
+  steps_per_epoch, n = ppo.epoch_plan(cfg)
+  assert n > 1 and result.num_steps == steps_per_epoch  # the first checkpoint
+  assert checkpoint.list_steps(tmp_path / "checkpoints") == [steps_per_epoch]
+  meta = json.loads((tmp_path / "policy" / "policy.json").read_text())
+  assert meta["stopped_at_time_budget"] is True
+  assert meta["num_steps"] == steps_per_epoch
+  assert meta["planned_steps"] == n * steps_per_epoch
+  # Resumed with the budget already spent: nothing is trained, the same policy.
+  again = ppo.train(env, cfg, tmp_path, fingerprint="fp")
+  assert again.num_steps == steps_per_epoch
+  for a, b in zip(jax.tree_util.tree_leaves(result.params),
+                  jax.tree_util.tree_leaves(again.params)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

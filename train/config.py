@@ -122,6 +122,10 @@ def _base() -> dict[str, Any]:
           # `<name>_event` (1 on the step it turns on), whose episode mean is
           # the training success rate logged as episode/success_rate.
           "success_metric": "success",
+          # Wall-clock budget of the PPO stage in minutes, compile and resumed
+          # segments included (0: none). Training stops at the first checkpoint
+          # past it and exports that policy; a larger budget resumes the run.
+          "max_minutes": 0.0,
       },
       "eval": {
           "splits": ("train", "test_seen", "test_unseen"),
@@ -179,7 +183,10 @@ def _gpu(d: dict[str, Any]) -> None:
   d["objects"].update(n_per_category=20, workers=8)
   # MuJoCo Warp on the GPU (impl="jax" stays the CPU default); contacts are
   # allocated for envs.lift's default warp.max_worlds, >= num_envs below.
-  d["env"].update(overrides=("impl=warp",))
+  # Mass randomisation x [0.5, 3] (log-uniform, per world; evaluation uses the
+  # true masses): the seen categories weigh 0.02-0.54 kg, household objects
+  # (the unseen kettles: 1.2-1.5 kg) more.
+  d["env"].update(overrides=("impl=warp", "randomize.mass_scale=(0.5, 3.0)"))
   # Playground LEAP-like settings (peers.md): 8192 envs, unroll 20-40, 32
   # minibatches, 4 updates per batch, gamma 0.99, lr 3e-4, entropy 1e-2.
   d["ppo"].update(num_timesteps=400_000_000, num_envs=8192, episode_length=200,

@@ -82,8 +82,15 @@ def make_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path], split: st
 
 
 def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
-  """`split -> (env, rows)` over one env holding every row."""
-  env = _load_full(cfg, dirs)
+  """`split -> (env, rows)` over one env holding every row.
+
+  Evaluation sees the objects as they were made: training's domain
+  randomisation (`randomize.*` in env.overrides) is switched off.
+  """
+  from second_grasp_jax import envs
+  over = env_overrides(cfg, dirs)
+  over["randomize.mass_scale"] = (1.0, 1.0)
+  env = envs.load(env_name(cfg), config_overrides=over)
   splits = object_splits(pathlib.Path(dirs["objects"]))
   return lambda split: (env, split_rows(env.bank, splits, split))
 

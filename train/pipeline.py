@@ -79,6 +79,14 @@ def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   raise ValueError(f"unknown stage {stage!r}; stages: {STAGES}")
 
 
+def checkpoint_fingerprint(cfg: cfglib.ConfigDict, ik_fingerprint: str) -> str:
+  """The train stage's fingerprint without `train.max_minutes`: raising the time
+  budget reruns the stage (and eval) but resumes the same checkpoints."""
+  inputs = stage_inputs("train", cfg)
+  inputs["train"] = {k: v for k, v in inputs["train"].items() if k != "max_minutes"}
+  return io.tree_fingerprint("train", inputs, ik_fingerprint)
+
+
 def fingerprints(cfg: cfglib.ConfigDict) -> dict[str, str]:
   """Chained fingerprints: each stage's covers everything upstream."""
   out, prev = {}, ""
@@ -220,7 +228,8 @@ def _train(ctx: Context) -> None:
   from second_grasp_jax.train import envio, ppo
   env = envio.make_env(ctx.cfg, ctx.dirs, "train")
   ppo.train(env, ctx.cfg, ctx.dirs["train"], wrap_env_fn=envio.wrap_fn(),
-            resume=ctx.resume, fingerprint=ctx.fingerprints["train"],
+            resume=ctx.resume,
+            fingerprint=checkpoint_fingerprint(ctx.cfg, ctx.fingerprints["ik"]),
             obs_layout=envio.obs_layout(env))
 
 

@@ -309,6 +309,14 @@ def resumable_checkpoint(ckpt_dir: pathlib.Path, fingerprint: str,
   return found
 
 
+class _TimeBudgetReached(Exception):
+  """Raised from Brax's policy callback once `train.max_minutes` is spent."""
+
+  def __init__(self, step: int):
+    super().__init__(f"time budget reached at step {step}")
+    self.step = step
+
+
 def _set_aside(out_dir: pathlib.Path) -> None:
   """Moves a previous run's checkpoints and logs to `<out>/previous/` (one kept)."""
   import shutil
@@ -392,6 +400,11 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
   log = _RunLog(out_dir, total, offset, prior_time, cfg.train.success_metric)
   git_rev = checkpoint.git_revision()
   final_params = restored
+  # Wall-clock budget over all segments (compile included): training stops at
+  # the first checkpoint past it and exports that policy.
+  budget_s = 60.0 * float(cfg.train.max_minutes)
+  over_budget = lambda: budget_s > 0 and log.elapsed_s() >= budget_s
+  stopped_at = None
 
   def policy_params_fn(local_step, _make_policy, params):
     nonlocal final_params
@@ -409,10 +422,16 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
                     keep=cfg.train.keep_checkpoints)
     if on_checkpoint is not None:
       on_checkpoint(step)
+    if over_budget():
+      raise _TimeBudgetReached(step)
 
   metrics: dict[str, float] = {}
   try:
-    if remaining > 0:
+    if remaining > 0 and restored is not None and over_budget():
+      stopped_at = offset
+      print(f"train.max_minutes={cfg.train.max_minutes} already spent "
+            f"({log.elapsed_s() / 60:.1f} min, step {offset})", flush=True)
+    elif remaining > 0:
       kwargs = brax_kwargs(cfg)
       log_every = cfg.train.log_every_steps or max(
           total // 50, env_steps_per_training_step(cfg.ppo))
@@ -430,20 +449,28 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
       final_params = params
     else:
       print(f"training already complete ({offset} steps)", flush=True)
+  except _TimeBudgetReached as stop:
+    stopped_at = stop.step
+    print(f"train.max_minutes={cfg.train.max_minutes} reached after "
+          f"{log.elapsed_s() / 60:.1f} min at step {stopped_at} of {total}; "
+          "exporting that checkpoint's policy", flush=True)
   finally:
     log.close()
+  trained_steps = total if stopped_at is None else stopped_at
 
   from second_grasp_jax.train import curves
   curves.plot(out_dir / "metrics.jsonl", out_dir / "curves.png")
   export.export_policy(out_dir / "policy", final_params, cfg, obs_shapes,
                        action_size, obs_layout=obs_layout,
                        extra={"fingerprint": fingerprint, "git_revision": git_rev,
-                              "num_steps": total,
+                              "num_steps": trained_steps,
+                              "planned_steps": total,
+                              "stopped_at_time_budget": stopped_at is not None,
                               "device": jax.devices()[0].device_kind,
                               "hardware": hardware(),
                               "num_devices": n_dev})
   metrics = {k: float(np.mean(np.asarray(v))) for k, v in (metrics or {}).items()
              if np.asarray(v).size}
   return TrainResult(params=final_params, make_policy=make_policy,
-                     num_steps=total, metrics=metrics or dict(log.last),
+                     num_steps=trained_steps, metrics=metrics or dict(log.last),
                      out_dir=out_dir)

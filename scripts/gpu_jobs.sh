@@ -34,6 +34,13 @@ case "$job" in
     log train; timeout "${TRAIN_S:-480}" python3 -m second_grasp_jax.cli pipeline --config gpu \
       --run-dir runs/gpu "$@" 2>&1 | tr '\r' '\n' | grep -v '^Module' | tail -60
     cp runs/gpu/train/metrics.jsonl runs/gpu/train/curves.png runs/gpu/eval/eval.json \
-      runs/gpu/eval/eval.md "$OUT/" 2>/dev/null || true ;;
+      runs/gpu/eval/eval.md "$OUT/" 2>/dev/null || true
+    # The newest checkpoint, the exported policy and the logs come back as one
+    # file ($OUT returns at most 8 files), so a run cut by the call's limit can
+    # resume on a fresh machine: untar into runs/gpu and carry it again.
+    ( cd runs/gpu && newest=$(ls train/checkpoints/step_*.json 2>/dev/null | tail -1) \
+      && { find train -path train/tb -prune -o -path train/checkpoints -prune -o -type f -print
+           echo "$newest"; echo "${newest%.json}.npz"; } > /tmp/train_files \
+      && tar czf "$OUT/train_state.tgz" -T /tmp/train_files ) || true ;;
   *) echo "unknown job $job" >&2; exit 2 ;;
 esac

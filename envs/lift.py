@@ -79,9 +79,10 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # MuJoCo Warp allocates contacts for all worlds at once (naconmax =
       # contacts_per_world * max_worlds) and constraints per world (njmax);
       # what overflows is dropped. A scripted grasp of 8-piece procedural
-      # objects reaches 66 contacts / 385 rows in MuJoCo C (envs/budget.py;
-      # `second-grasp env-check --budget`); 48 / 192 overflowed on the GPU.
-      warp=dict(max_worlds=16384, contacts_per_world=96, njmax=512),
+      # objects reaches 89 contacts / 535 rows in MuJoCo C on the 907 rows of
+      # the gpu preset's 300 objects (envs/budget.py; `second-grasp env-check
+      # --budget`); 48 / 192 overflowed on the GPU.
+      warp=dict(max_worlds=16384, contacts_per_world=112, njmax=640),
       ctrl_dt=1.0 / 60.0,         # 60 Hz control, as the peers
       sim_dt=1.0 / 120.0,         # 2 substeps per control step, as the peers
       episode_length=200,

@@ -27,6 +27,8 @@ import time
 import numpy as np
 
 ITERATIONS = (1, 3, 12, 50)
+MINK_DAMPING = (0.01, 0.02, 0.05)  # lambda (m); mink gets lambda^2
+SURFACE_TERM_STEP = {"damping": 0.02, "wrist_weight": 1.0}
 HANDS = ("shadow", "allegro")
 N_POINTS = 512
 
@@ -190,10 +192,14 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
     return results
 
   variants = {str(it): solver.SolverParams(iterations=it) for it in ITERATIONS}
-  variants["12+contact"] = solver.SolverParams(iterations=12, contact_weight=0.3,
-                                               contact_points=32)
-  variants["12+sdf"] = solver.SolverParams(iterations=12, contact_weight=0.3,
-                                           contact_points=32, keepout_weight=1.0)
+  # The contact and keep-out terms move the wrist towards the surface; they keep
+  # the plain DLS step (damping 0.02, wrist_weight 1), which gives them 12.2 /
+  # 15.5 % Cov.@5mm against 7.6 / 8.8 % with the fingertip defaults (0.05, 0.5).
+  variants["12+contact"] = solver.SolverParams(
+      iterations=12, contact_weight=0.3, contact_points=32, **SURFACE_TERM_STEP)
+  variants["12+sdf"] = solver.SolverParams(
+      iterations=12, contact_weight=0.3, contact_points=32, keepout_weight=1.0,
+      **SURFACE_TERM_STEP)
   variants["12+up"] = solver.SolverParams(iterations=12, min_approach_z=0.3)
   t0 = time.perf_counter()
   grids = [metrics.sdf_grid(mesh) for mesh in meshes]
@@ -246,12 +252,21 @@ def mink_compare(ours: dict, P, results: dict, mink_rows: int | None = None) -> 
   from second_grasp_jax.ik import kinematics, mink_peer
   k = len(np.asarray(ours["residual"])) if mink_rows is None else mink_rows
   kin = kinematics.load_kinematics("shadow")
-  _, mres, mdt = mink_peer.solve_rows(
-      kin.model, kin.spec.fingertip_sites, np.asarray(ours["h0"])[:k], P[:k],
-      np.asarray(ours["masks"])[:k], iterations=12, damping=0.02)
+  # mink at its best damping of a small sweep (the best differs per object set)
+  sweep = {}
+  for lam in MINK_DAMPING:
+    _, res, dt = mink_peer.solve_rows(
+        kin.model, kin.spec.fingertip_sites, np.asarray(ours["h0"])[:k], P[:k],
+        np.asarray(ours["masks"])[:k], iterations=12, damping=lam)
+    sweep[lam] = (res, dt)
+  best = min(sweep, key=lambda lam: float(sweep[lam][0].mean()))
+  mres, mdt = sweep[best]
   ours_res = np.asarray(ours["residual"])[:k]
   out = {"mink": {"s_per_pose": mdt, "residual_mm": float(1000 * mres.mean()),
                   "residual_mm_median": float(1000 * np.median(mres)),
+                  "damping": best,
+                  "damping_sweep_residual_mm": {
+                      str(lam): float(1000 * r.mean()) for lam, (r, _) in sweep.items()},
                   "rows": k, "iterations": 12, "solver": "daqp",
                   "version": "mink 1.3.0", "cpu": _cpu_model()},
          "ours_residual_mm": float(1000 * ours_res.mean()),
@@ -260,7 +275,7 @@ def mink_compare(ours: dict, P, results: dict, mink_rows: int | None = None) -> 
          "cpu_speedup_vs_mink": results["cpu_poses_per_s_12"] * mdt}
   gpu = results.get("gpu_poses_per_s_12")
   out["gpu_speedup_vs_mink"] = gpu * mdt if gpu else None
-  print(f"mink: {mdt * 1e3:.1f} ms/pose, residual {1000 * mres.mean():.3f} mm "
+  print(f"mink (damping {best}): {mdt * 1e3:.1f} ms/pose, residual {1000 * mres.mean():.3f} mm "
         f"(median {1000 * np.median(mres):.3f}); ours on the same rows "
         f"{out['ours_residual_mm']:.3f} mm (median "
         f"{out['ours_residual_mm_median']:.3f}); throughput ratio CPU "
@@ -357,7 +372,9 @@ def _write(results: dict, out_json, out_md) -> None:
   lines += [
       "",
       "`12+contact`: 12 iterations with the optional inner-surface contact term "
-      "against the contact map's tangent planes (contact_weight 0.3, 32 samples). "
+      "against the contact map's tangent planes (contact_weight 0.3, 32 samples; "
+      "damping 0.02 and wrist_weight 1, the plain DLS step, instead of the "
+      "fingertip defaults 0.05 / 0.5). "
       "`12+sdf`: the same term and a palm keep-out (keepout_weight 1) against a "
       "24^3 object signed-distance grid (`metrics.sdf_grid`, "
       f"{results.get('sdf_grid_s_per_object', 0):.2f} s per object, not "
@@ -373,13 +390,28 @@ def _write(results: dict, out_json, out_md) -> None:
       f"{results['cpu_poses_per_s_12']:.0f} |",
       "",
       f"mink 1.3.0 (daqp, same targets, masks and h0, 12 iterations, "
-      f"{mk['rows']} rows, CPU, serial): {mk['s_per_pose'] * 1e3:.1f} ms/pose, "
+      f"damping {mk.get('damping', 0.02)} (its best of {list(MINK_DAMPING)}), "
+      f"{mk['rows']} rows, CPU, serial, one warm-up row untimed): "
+      f"{mk['s_per_pose'] * 1e3:.1f} ms/pose, "
       f"residual {mk['residual_mm']:.3f} mm mean / {mk['residual_mm_median']:.3f} "
       f"median; ours on the same rows {results['ours_residual_mm']:.3f} / "
       f"{results['ours_residual_mm_median']:.3f} mm; CPU throughput ratio "
-      f"{results['cpu_speedup_vs_mink']:.0f}x.",
+      f"{results['cpu_speedup_vs_mink']:.0f}x"
+      + (f", GPU throughput ratio {results['gpu_speedup_vs_mink']:.0f}x (GPU "
+         "poses/s x this mink's s/pose)." if results.get("gpu_speedup_vs_mink")
+         else "."),
       "",
   ]
+  second = results.get("second_object_set")
+  if second:
+    sm = second["mink"]
+    lines += [
+        f"Second object set (`{second['command']}`, {second['objects']} objects, "
+        f"{second['device']}): mink (damping {sm.get('damping')}) residual "
+        f"{sm['residual_mm']:.3f} mm mean on {sm['rows']} rows against ours "
+        f"{second['ours_residual_mm']:.3f} mm.",
+        "",
+    ]
   host = results.get("gpu_host")
   if gpu and host and "mink" in host:
     hm = host["mink"]
@@ -388,8 +420,9 @@ def _write(results: dict, out_json, out_md) -> None:
         f"`--throughput-only` run: mink there {hm['s_per_pose'] * 1e3:.1f} ms/pose "
         f"on {hm['rows']} rows, residual {hm['residual_mm']:.3f} mm against ours "
         f"{host['ours_residual_mm']:.3f} mm on the same rows; GPU throughput "
-        f"ratio {results['gpu_speedup_vs_mink']:.0f}x (GPU poses/s x mink's "
-        f"s/pose), CPU {host['cpu_poses_per_s_12']:.0f} poses/s there.",
+        f"ratio {gpu * hm['s_per_pose']:.0f}x against that mink, CPU "
+        f"{host['cpu_poses_per_s_12']:.0f} poses/s there."
+        + (f" ({host['note']}.)" if host.get("note") else ""),
         "",
     ]
   from second_grasp_jax import io as io_lib

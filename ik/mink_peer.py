@@ -65,8 +65,14 @@ def solve_row(model: mujoco.MjModel, tip_sites, h0: np.ndarray, points: np.ndarr
 
 
 def solve_rows(model, tip_sites, h0, points, masks, iterations=12, damping=0.02):
-  """Serial mink over rows; returns (h (M, nq), residual (M,), seconds per pose)."""
+  """Serial mink over rows; returns (h (M, nq), residual (M,), seconds per pose).
+
+  The first row is solved once untimed: it pays mink's and the QP solver's
+  one-off set-up, which is not a per-pose cost.
+  """
   hs, rs = [], []
+  if len(h0):
+    solve_row(model, tip_sites, h0[0], points[0], masks[0], iterations, damping)
   t0 = time.perf_counter()
   for i in range(len(h0)):
     h, r = solve_row(model, tip_sites, h0[i], points[i], masks[i], iterations,

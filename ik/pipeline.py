@@ -41,7 +41,7 @@ def default_config() -> config_lib.ConfigDict:
   """IK settings (see solver.SolverParams for their meaning)."""
   return config_lib.locked({
       "iterations": 12,
-      "damping": 0.02,
+      "damping": 0.05,
       "step_size": 1.0,
       "adaptive_damping": True,
       "damping_down": 0.5,
@@ -49,7 +49,7 @@ def default_config() -> config_lib.ConfigDict:
       "damping_min": 0.002,
       "damping_max": 0.2,
       "limit_passes": 1,
-      "wrist_weight": 1.0,
+      "wrist_weight": 0.5,
       "standoff": 0.01,
       "keepout_weight": 0.0,
       "keepout_margin": 0.005,

@@ -57,7 +57,10 @@ from second_grasp_jax.ik import kinematics as kin_lib
 class SolverParams:
   """Static solver settings (hashable, so they can key a jit cache)."""
   iterations: int = 12
-  damping: float = 0.02        # lambda (m): caps the step near singularities
+  # lambda (m): caps the step near singularities. 0.05 with wrist_weight 0.5
+  # gave the lowest 12-iteration residual of a small sweep on two object sets
+  # (docs/benchmarks/ik.md); mink's best lambda there is 0.01-0.02.
+  damping: float = 0.05
   step_size: float = 1.0       # eta
   adaptive_damping: bool = True  # Levenberg-Marquardt schedule (`solve`)
   damping_down: float = 0.5    # lambda *= this after a step that lowered the cost
@@ -65,7 +68,7 @@ class SolverParams:
   damping_min: float = 0.002
   damping_max: float = 0.2
   limit_passes: int = 1        # active-set re-solves for joints hitting limits
-  wrist_weight: float = 1.0    # W on the 6 wrist DoF (1 = plain DLS)
+  wrist_weight: float = 0.5    # W on the 6 wrist DoF (1 = plain DLS)
   standoff: float = 0.01       # init fingertip clearance (m)
   keepout_weight: float = 0.0  # palm keep-out rows; 0 = off
   keepout_margin: float = 0.005

@@ -152,7 +152,7 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
         mink_rows: int = 30, throughput_batch: int | None = None,
         n_surface: int = 1024, out_json="docs/results/ik.json",
         out_md="docs/benchmarks/ik.md", maps_dir=None, objects_dir=None,
-        throughput_only: bool = False, merge: bool = False) -> dict:
+        throughput_only: bool = False) -> dict:
   import jax
   from second_grasp_jax.ik import kinematics, metrics, solver
   if maps_dir:
@@ -177,19 +177,7 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
   # (trimesh, CPU) are what a time limit cuts.
   results.update(throughput(P, N, V, on_gpu, dev.device_kind, throughput_batch, quick))
   if throughput_only:
-    # Throughput and mink on this host only: no coverage loops, no table.
-    k = min(mink_rows, m)
-    fn = solver.batched_solver(kinematics.load_kinematics("shadow"),
-                               solver.SolverParams(iterations=12))
-    results.update(mink_compare(fn(P[:k], N[:k], V[:k]), P[:k], results))
-    if merge and pathlib.Path(out_json).exists():
-      results = merge_throughput(json.loads(pathlib.Path(out_json).read_text()),
-                                 results)
-      _write(results, out_json, out_md)
-    else:
-      from second_grasp_jax import io
-      io.write_json(out_json, results)
-    return results
+    return _throughput_only(results, P, N, V, min(mink_rows, m), out_json, out_md)
 
   variants = {str(it): solver.SolverParams(iterations=it) for it in ITERATIONS}
   # The contact and keep-out terms move the wrist towards the surface; they keep
@@ -284,27 +272,57 @@ def mink_compare(ours: dict, P, results: dict, mink_rows: int | None = None) -> 
   return out
 
 
-# What a --throughput-only run on a GPU host adds to a full (CPU) table.
-THROUGHPUT_KEYS = ("gpu_poses_per_s_12", "gpu_batch", "gpu_device",
-                   "gpu_speedup_vs_mink")
+def _throughput_only(results: dict, P, N, V, k: int, out_json, out_md) -> dict:
+  """Throughput and mink on this host only (no coverage loops).
+
+  An existing full table at `out_json` (one with hand rows) gets this host's
+  GPU figures merged in (`merge_throughput`) and its Markdown rewritten; else
+  the figures are written on their own. They are written before mink runs, so
+  a mink failure keeps them.
+  """
+  from second_grasp_jax import io
+  from second_grasp_jax.ik import kinematics, solver
+  path = pathlib.Path(out_json)
+  full = json.loads(path.read_text()) if path.exists() else None
+  if full is not None and not all(h in full for h in HANDS):
+    full = None  # an earlier throughput-only file: replaced, not merged
+
+  def save(res):
+    if full is None:
+      io.write_json(out_json, res)
+    else:
+      _write(merge_throughput(full, res), out_json, out_md)
+
+  save(results)
+  fn = solver.batched_solver(kinematics.load_kinematics("shadow"),
+                             solver.SolverParams(iterations=12))
+  results.update(mink_compare(fn(P[:k], N[:k], V[:k]), P[:k], results))
+  save(results)
+  return results
 
 
 def merge_throughput(full: dict, quick: dict) -> dict:
   """The full table `full` with the GPU throughput of a --throughput-only run.
 
   The full table's own CPU, mink and residual figures stay (they are what its
-  coverage rows were measured with); the GPU host's are kept beside them under
-  "gpu_host" (its CPU poses/s, its mink timing, the ratio on its CPU).
+  coverage rows were measured with), and its GPU ratio is taken against its own
+  mink. The GPU host's figures are kept beside them under "gpu_host" (its CPU
+  poses/s, its mink timing and residuals, the ratio against that mink). A run
+  without a GPU changes nothing.
   """
   out = dict(full)
-  for key in THROUGHPUT_KEYS:
+  gpu = quick.get("gpu_poses_per_s_12")
+  if not gpu:
+    return out
+  for key in ("gpu_poses_per_s_12", "gpu_batch", "gpu_device"):
     out[key] = quick.get(key)
+  mink = full.get("mink") or {}
+  out["gpu_speedup_vs_mink"] = gpu * mink["s_per_pose"] if mink else None
   out["gpu_host"] = {k: quick[k] for k in (
       "device", "cpu", "jax", "cpu_poses_per_s_12", "cpu_batch", "mink",
-      "ours_residual_mm", "ours_residual_mm_median", "cpu_speedup_vs_mink")
-      if k in quick}
+      "ours_residual_mm", "ours_residual_mm_median", "cpu_speedup_vs_mink",
+      "gpu_speedup_vs_mink") if k in quick}
   return out
-
 
 def approach_sweep(maps_dir, objects_dir, values=(-1.0, 0.0, 0.3),
                    hand: str = "shadow", rows: int = 100000) -> list[dict]:
@@ -447,10 +465,8 @@ def main(argv=None) -> int:
                  "coverage and points below the table per min_approach_z value "
                  "(default -1 0 0.3); prints only")
   p.add_argument("--throughput-only", action="store_true",
-                 help="only poses/s at 12 iterations (JSON only, no table)")
-  p.add_argument("--merge", action="store_true",
-                 help="with --throughput-only: put the GPU figures into the "
-                 "existing --json table and rewrite --md")
+                 help="only poses/s at 12 iterations and mink on this host; "
+                 "merged into an existing full --json table (and --md)")
   p.add_argument("--json", default="docs/results/ik.json")
   p.add_argument("--md", default="docs/benchmarks/ik.md")
   a = p.parse_args(argv)
@@ -464,7 +480,7 @@ def main(argv=None) -> int:
   run(n_objects=n, quick=a.quick, seed=a.seed,
       mink_rows=a.mink_rows or (10 if a.quick else 30), throughput_batch=a.batch,
       out_json=a.json, out_md=a.md, maps_dir=a.maps, objects_dir=a.objects_dir,
-      throughput_only=a.throughput_only, merge=a.merge)
+      throughput_only=a.throughput_only)
   return 0
 
 

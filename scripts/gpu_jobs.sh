@@ -3,7 +3,7 @@
 # Each job writes its figures under $OUT (default ./gpu_out) and bounds itself
 # with `timeout` so a call returns what finished.
 set -uo pipefail
-OUT=${OUT:-gpu_out}; mkdir -p "$OUT"
+OUT=${OUT:-gpu_out}; mkdir -p "$OUT"; OUT=$(cd "$OUT" && pwd)  # absolute: jobs cd
 job=${1:?job}; shift || true
 log() { echo "[$(date +%T)] $*"; }
 case "$job" in
@@ -20,7 +20,7 @@ case "$job" in
   ik)  # GPU poses/s and mink on this host, merged into the tree's full (CPU) table
     cp docs/results/ik.json "$OUT/ik.json"
     log ik-throughput; timeout "${IK_S:-180}" python3 -m second_grasp_jax.ik.bench --throughput-only \
-      --objects 30 --merge --json "$OUT/ik.json" --md "$OUT/ik.md" "$@" 2>&1 | tail -5 ;;
+      --objects 30 --json "$OUT/ik.json" --md "$OUT/ik.md" "$@" 2>&1 | tail -5 ;;
   ikfull)  # the whole table on this host (over 4 min on a GPU host)
     log ik; timeout "${IK_S:-300}" python3 -m second_grasp_jax.ik.bench --json "$OUT/ik.json" --md "$OUT/ik.md" "$@" \
       2>&1 | tail -30 ;;
@@ -39,7 +39,8 @@ case "$job" in
     # file ($OUT returns at most 8 files), so a run cut by the call's limit can
     # resume on a fresh machine: untar into runs/gpu and carry it again.
     ( cd runs/gpu && newest=$(ls train/checkpoints/step_*.json 2>/dev/null | tail -1) \
-      && { find train -path train/tb -prune -o -path train/checkpoints -prune -o -type f -print
+      && { find train -path train/tb -prune -o -path train/checkpoints -prune \
+             -o -path train/previous -prune -o -type f -print
            echo "$newest"; echo "${newest%.json}.npz"; } > /tmp/train_files \
       && tar czf "$OUT/train_state.tgz" -T /tmp/train_files ) || true ;;
   *) echo "unknown job $job" >&2; exit 2 ;;

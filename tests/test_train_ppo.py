@@ -205,6 +205,9 @@ def test_time_budget_stops_at_a_checkpoint_and_exports_it(tmp_path):
   assert meta["stopped_at_time_budget"] is True
   assert meta["num_steps"] == steps_per_epoch
   assert meta["planned_steps"] == n * steps_per_epoch
+  # the stopping epoch is logged too (Brax logs it after handing over params)
+  last = json.loads((tmp_path / "metrics.jsonl").read_text().splitlines()[-1])
+  assert last["step"] == steps_per_epoch
   # Resumed with the budget already spent: nothing is trained, the same policy.
   again = ppo.train(env, cfg, tmp_path, fingerprint="fp")
   assert again.num_steps == steps_per_epoch

@@ -84,8 +84,8 @@ def make_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path], split: st
 def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   """`split -> (env, rows)` over one env holding every row.
 
-  Evaluation sees the objects as they were made: training's domain
-  randomisation (`randomize.*` in env.overrides) is switched off.
+  Evaluation sees the objects as they were made: training's mass
+  randomisation (`randomize.mass_scale` in env.overrides) is switched off.
   """
   from second_grasp_jax import envs
   over = env_overrides(cfg, dirs)

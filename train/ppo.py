@@ -405,9 +405,17 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
   budget_s = 60.0 * float(cfg.train.max_minutes)
   over_budget = lambda: budget_s > 0 and log.elapsed_s() >= budget_s
   stopped_at = None
+  pending_stop = None  # the checkpoint step past the budget, until it is logged
+
+  def progress_fn(local_step, metrics):
+    # Brax hands over a checkpoint's params before it evaluates and logs that
+    # step, so the stop waits for the log line of the same step.
+    log(local_step, metrics)
+    if pending_stop is not None and offset + int(local_step) >= pending_stop:
+      raise _TimeBudgetReached(pending_stop)
 
   def policy_params_fn(local_step, _make_policy, params):
-    nonlocal final_params
+    nonlocal final_params, pending_stop
     step = offset + int(local_step)
     final_params = params
     if policy_params_hook is not None:
@@ -423,7 +431,7 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
     if on_checkpoint is not None:
       on_checkpoint(step)
     if over_budget():
-      raise _TimeBudgetReached(step)
+      pending_stop = step
 
   metrics: dict[str, float] = {}
   try:
@@ -441,7 +449,7 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
           num_evals=remaining + 1,
           seed=int(cfg.seed) + epochs_done,
           wrap_env_fn=wrap_env_fn,
-          progress_fn=log,
+          progress_fn=progress_fn,
           policy_params_fn=policy_params_fn,
           restore_params=restored,
           training_metrics_steps=log_every,
@@ -456,6 +464,10 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
           "exporting that checkpoint's policy", flush=True)
   finally:
     log.close()
+  if stopped_at is None and pending_stop is not None:
+    stopped_at = pending_stop  # the budget ran out at the last checkpoint
+  if stopped_at is not None and stopped_at >= total:
+    stopped_at = None  # the run ended anyway
   trained_steps = total if stopped_at is None else stopped_at
 
   from second_grasp_jax.train import curves

@@ -155,6 +155,7 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
         throughput_only: bool = False) -> dict:
   import jax
   from second_grasp_jax.ik import kinematics, metrics, solver
+  from second_grasp_jax.ik import pipeline as ik_pipeline
   if maps_dir:
     meshes, maps, source = _given_maps(maps_dir, objects_dir, n_objects)
     map_source = f"SGCR contact maps from {maps_dir}"
@@ -182,13 +183,14 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
   variants = {str(it): solver.SolverParams(iterations=it) for it in ITERATIONS}
   # The contact and keep-out terms move the wrist towards the surface; they keep
   # the plain DLS step (damping 0.02, wrist_weight 1), which gives them 12.2 /
-  # 15.5 % Cov.@5mm against 7.6 / 8.8 % with the fingertip defaults (0.05, 0.5).
+  # 15.4 % Cov.@5mm against 7.6 / 8.8 % with the fingertip defaults (0.05, 0.5).
   variants["12+contact"] = solver.SolverParams(
       iterations=12, contact_weight=0.3, contact_points=32, **SURFACE_TERM_STEP)
   variants["12+sdf"] = solver.SolverParams(
       iterations=12, contact_weight=0.3, contact_points=32, keepout_weight=1.0,
       **SURFACE_TERM_STEP)
-  variants["12+up"] = solver.SolverParams(iterations=12, min_approach_z=0.3)
+  variants["12+up"] = solver.SolverParams(
+      iterations=12, min_approach_z=ik_pipeline.default_config().min_approach_z)
   t0 = time.perf_counter()
   grids = [metrics.sdf_grid(mesh) for mesh in meshes]
   sdf_args = tuple(np.stack([g[k] for g in grids])

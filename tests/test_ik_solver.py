@@ -316,3 +316,13 @@ def test_a_bottom_region_is_not_approached_from_below():
   out = jax.jit(lambda p, n, v: solver.solve_map(kin, p, n, v, params))(pts, nrm, valid)
   assert np.all(np.isfinite(np.asarray(out["h"])))
   assert float(np.asarray(out["h0"])[2]) > 0.0  # the wrist starts above the region
+
+
+def test_pipeline_config_keeps_the_solver_defaults():
+  """ik.pipeline's config lists the solver's settings by value (so building a
+  config imports no solver); it may differ only where it says so (min_approach_z, batch_size)."""
+  import dataclasses
+  defaults = {f.name: f.default for f in dataclasses.fields(solver.SolverParams)}
+  cfg = pipeline.default_config().to_dict()
+  assert set(cfg) - set(defaults) == {"batch_size"}
+  assert {k for k in defaults if cfg[k] != defaults[k]} == {"min_approach_z"}

@@ -60,9 +60,12 @@ def split_rows(bank, splits: list[str], split: str) -> np.ndarray:
                    and splits[o] == split], np.int32)
 
 
-def _load_full(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
+def _load_full(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path],
+               extra: Mapping[str, Any] | None = None):
+  """The env on every row of the run, with `extra` overrides on top."""
   from second_grasp_jax import envs
-  return envs.load(env_name(cfg), config_overrides=env_overrides(cfg, dirs))
+  return envs.load(env_name(cfg),
+                   config_overrides={**env_overrides(cfg, dirs), **(extra or {})})
 
 
 def make_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path], split: str):
@@ -87,10 +90,7 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   Evaluation sees the objects as they were made: training's mass
   randomisation (`randomize.mass_scale` in env.overrides) is switched off.
   """
-  from second_grasp_jax import envs
-  over = env_overrides(cfg, dirs)
-  over["randomize.mass_scale"] = (1.0, 1.0)
-  env = envs.load(env_name(cfg), config_overrides=over)
+  env = _load_full(cfg, dirs, {"randomize.mass_scale": (1.0, 1.0)})
   splits = object_splits(pathlib.Path(dirs["objects"]))
   return lambda split: (env, split_rows(env.bank, splits, split))
 

@@ -310,7 +310,8 @@ def resumable_checkpoint(ckpt_dir: pathlib.Path, fingerprint: str,
 
 
 class _TimeBudgetReached(Exception):
-  """Raised from Brax's policy callback once `train.max_minutes` is spent."""
+  """Raised from the progress callback at the first logged step past the
+  checkpoint where `train.max_minutes` ran out."""
 
   def __init__(self, step: int):
     super().__init__(f"time budget reached at step {step}")
@@ -464,8 +465,6 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
           "exporting that checkpoint's policy", flush=True)
   finally:
     log.close()
-  if stopped_at is None and pending_stop is not None:
-    stopped_at = pending_stop  # the budget ran out at the last checkpoint
   if stopped_at is not None and stopped_at >= total:
     stopped_at = None  # the run ended anyway
   trained_steps = total if stopped_at is None else stopped_at

@@ -132,7 +132,9 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # Domain randomisation, drawn per world at reset (a world keeps it across
       # auto-resets, as it keeps its object): the object's mass (and inertia)
       # times a log-uniform factor in [lo, hi]; (1, 1): the objects as made.
-      randomize=dict(mass_scale=(1.0, 1.0)),
+      # object_scales: each loaded (object, intent) row is repeated at each of
+      # these uniform scales (object_bank.scaled_inputs); (1,): as made.
+      randomize=dict(mass_scale=(1.0, 1.0), object_scales=(1.0,)),
       success=dict(radius=0.05, hold_steps=20),
       bounds=dict(table_margin=0.0, z_min=0.5, z_max=2.0, hand_radius=1.2,
                   max_speed=50.0),
@@ -189,6 +191,10 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
   ms = tuple(cfg.randomize.mass_scale)
   if len(ms) != 2 or not 0 < ms[0] <= ms[1]:
     bad("randomize.mass_scale", "needs (lo, hi) with 0 < lo <= hi")
+  scales = tuple(cfg.randomize.object_scales)
+  if not scales or not all(isinstance(v, (int, float)) and 0.2 <= v <= 5
+                           for v in scales):
+    bad("randomize.object_scales", "needs one or more scales in [0.2, 5]")
 
 
 def wrist_fk(chain: scene_lib.WristChain, q: jax.Array):
@@ -271,7 +277,8 @@ class LiftEnv:
       if d.objects_dir or d.contact_dir or d.pseudo_pose_dir:
         bank, self.row_names, self.skipped = bank_lib.load(
             d.objects_dir, d.contact_dir, d.pseudo_pose_dir, config.max_boxes,
-            nq_hand, num_tips, max_points=config.max_points)
+            nq_hand, num_tips, max_points=config.max_points,
+            scales=tuple(float(v) for v in config.randomize.object_scales))
       else:
         bank = bank_lib.synthetic(d.synthetic_objects, config.max_boxes, nq_hand,
                                   num_tips, seed=d.seed)

@@ -319,6 +319,39 @@ def make_row(name: str, collision: Mapping[str, Any], points: np.ndarray,
       object_index=np.int64(object_index), intent_index=np.int64(intent_index))
 
 
+def scaled_inputs(collision: Mapping[str, Any], points: np.ndarray,
+                  valid: np.ndarray, pseudo_h: np.ndarray,
+                  fingertip_targets: np.ndarray, scale: float):
+  """`make_row`'s inputs for the object scaled uniformly by `scale` about its origin.
+
+  Geometry, contact points and fingertip targets scale by s; a given mass by
+  s^3, its COM by s and inertia by s^5 (constant density). The hand does not
+  scale, so the pseudo pose is translated, not scaled: its wrist slides
+  (`pseudo_h[:3]`, world-aligned translations at the root of the hand chain)
+  move by (s - 1) x the valid contact points' centroid, which keeps the hand on
+  the grasped region (a fingertip is then off its scaled target by (s - 1) x its
+  offset from that centroid, a few mm for s in [0.8, 1.25]).
+
+  Returns:
+    (collision, points, pseudo_h, fingertip_targets), new arrays.
+  """
+  s = float(scale)
+  col = {k: np.asarray(v) for k, v in collision.items()}
+  col["box_center"] = col["box_center"] * s
+  col["box_half"] = col["box_half"] * s
+  if "mass" in col:
+    col["mass"] = col["mass"] * s ** 3
+  for key, power in (("com", 1), ("inertia", 5)):
+    if key in col:
+      col[key] = col[key] * s ** power
+  good = np.asarray(valid, bool)
+  centroid = (np.asarray(points)[good].mean(0) if good.any()
+              else np.zeros(3))
+  h = np.array(pseudo_h, np.float64)
+  h[:3] += (s - 1.0) * centroid
+  return col, np.asarray(points) * s, h, np.asarray(fingertip_targets) * s
+
+
 def from_rows(rows: Sequence[Mapping[str, np.ndarray]]) -> ObjectBank:
   if not rows:
     raise ValueError("no usable object: the bank would be empty")
@@ -382,16 +415,18 @@ def _manifest_objects(objects_dir: pathlib.Path) -> list[tuple[str, pathlib.Path
 
 
 def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
-         num_fingers: int, max_points: int = 64
+         num_fingers: int, max_points: int = 64, scales: Sequence[float] = (1.0,)
          ) -> tuple[ObjectBank, list[str], list[str]]:
   """Builds the bank from a run's objects/, contact/ and ik/<hand>/ folders.
 
   Rows follow contact_maps.npz (one per (object, intent)); pseudo_poses.npz rows
   are aligned with it. A row whose files are missing or unusable is skipped with
-  a warning naming it.
+  a warning naming it. With several `scales`, each row is repeated once per
+  scale (`scaled_inputs`), scale-major within the row: K = M x len(scales).
 
   Returns:
-    (bank, row_names "<object_id>#<intent>", skipped names with reasons).
+    (bank, row_names "<object_id>#<intent>" ("...@x<s>" for s != 1), skipped
+    names with reasons).
   """
   objects_dir, contact_dir, ik_dir = map(pathlib.Path, (objects_dir, contact_dir,
                                                         ik_dir))
@@ -422,10 +457,14 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
       targets = poses.get("fingertip_targets")
       targets = (np.zeros((num_fingers, 3)) if targets is None
                  else targets[r][:num_fingers])
-      rows.append(make_row(name, cache[oi], maps["points"][r], maps["valid"][r],
-                           poses["h"][r], targets, max_boxes, oi, ki,
-                           max_points=max_points))
-      names.append(name)
+      for scale in scales:
+        col, pts, h, tgt = ((cache[oi], maps["points"][r], poses["h"][r], targets)
+                            if scale == 1.0 else scaled_inputs(
+                                cache[oi], maps["points"][r], maps["valid"][r],
+                                poses["h"][r], targets, scale))
+        rows.append(make_row(name, col, pts, maps["valid"][r], h, tgt, max_boxes,
+                             oi, ki, max_points=max_points))
+        names.append(name if scale == 1.0 else f"{name}@x{scale:g}")
     except (OSError, KeyError, ValueError, IndexError) as e:
       warn(f"skipping {name}: {e}")
       skipped.append(f"{name}: {e}")

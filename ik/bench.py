@@ -106,7 +106,8 @@ def throughput(P, N, V, on_gpu: bool, device_kind: str,
   """Poses/s at 12 iterations (Shadow), batched over replicated rows.
 
   On a GPU both the GPU figure (batch default 65,536) and the CPU figure of the
-  same host are measured; on a CPU only the latter (batch default 4,096).
+  same host are measured, and the GPU's at every count of ITERATIONS
+  (`gpu_poses_per_s`); on a CPU only the CPU figure (batch default 4,096).
 
   Args:
     P, N, V: (M, N_POINTS, 3), (M, N_POINTS, 3), (M, N_POINTS) contact maps.
@@ -127,11 +128,15 @@ def throughput(P, N, V, on_gpu: bool, device_kind: str,
   cpu_batch = 1024 if quick else 4096
   if on_gpu:
     gb = batch or 65536
-    fn = solver.batched_solver(kinematics.load_kinematics("shadow"), params)
-    out.update(gpu_poses_per_s_12=poses_per_s(fn, gb), gpu_batch=gb,
-               gpu_device=device_kind)
-    print(f"GPU {device_kind}: {out['gpu_poses_per_s_12']:.0f} poses/s "
-          f"(batch {gb}, 12 iterations, shadow)", flush=True)
+    by_it = {}
+    for it in ITERATIONS:
+      fn = solver.batched_solver(kinematics.load_kinematics("shadow"),
+                                 solver.SolverParams(iterations=it))
+      by_it[str(it)] = poses_per_s(fn, gb)
+      print(f"GPU {device_kind}: {by_it[str(it)]:.0f} poses/s "
+            f"(batch {gb}, {it} iterations, shadow)", flush=True)
+    out.update(gpu_poses_per_s_12=by_it["12"], gpu_poses_per_s=by_it,
+               gpu_batch=gb, gpu_device=device_kind)
     with jax.default_device(jax.devices("cpu")[0]):
       # A fresh model whose arrays live on the CPU, so nothing crosses devices.
       cpu_kin = kinematics.make_kinematics(hands.load("shadow"))
@@ -149,7 +154,7 @@ def throughput(P, N, V, on_gpu: bool, device_kind: str,
 
 
 def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
-        mink_rows: int = 30, throughput_batch: int | None = None,
+        mink_rows: int | None = None, throughput_batch: int | None = None,
         n_surface: int = 1024, out_json="docs/results/ik.json",
         out_md="docs/benchmarks/ik.md", maps_dir=None, objects_dir=None,
         throughput_only: bool = False) -> dict:
@@ -177,8 +182,9 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
   # Throughput first: it is the quick figure, and the coverage loops below
   # (trimesh, CPU) are what a time limit cuts.
   results.update(throughput(P, N, V, on_gpu, dev.device_kind, throughput_batch, quick))
+  mink_rows = m if mink_rows is None else min(mink_rows, m)
   if throughput_only:
-    return _throughput_only(results, P, N, V, min(mink_rows, m), out_json, out_md)
+    return _throughput_only(results, P, N, V, mink_rows, out_json, out_md)
 
   variants = {str(it): solver.SolverParams(iterations=it) for it in ITERATIONS}
   # The contact and keep-out terms move the wrist towards the surface; they keep
@@ -222,8 +228,9 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
             f"residual {row['residual_mm']:.3f} mm",
             flush=True)
 
-  results.update(mink_compare(ours_12["shadow"], P, results,
-                              mink_rows=min(mink_rows, m)))
+  results.update(mink_compare(ours_12["shadow"], P, results, mink_rows=mink_rows))
+  if not quick and not maps_dir:
+    results["second_object_set"] = second_object_set(SECOND_SET_OBJECTS, seed)
   _write(results, out_json, out_md)
   return results
 
@@ -252,6 +259,9 @@ def mink_compare(ours: dict, P, results: dict, mink_rows: int | None = None) -> 
   best = min(sweep, key=lambda lam: float(sweep[lam][0].mean()))
   mres, mdt = sweep[best]
   ours_res = np.asarray(ours["residual"])[:k]
+  # Per row: the means are dominated by the few rows where both solvers stop
+  # in a local minimum with fingertips off their regions.
+  ours_le = float(np.mean(ours_res <= mres + 1e-6))
   out = {"mink": {"s_per_pose": mdt, "residual_mm": float(1000 * mres.mean()),
                   "residual_mm_median": float(1000 * np.median(mres)),
                   "damping": best,
@@ -259,6 +269,7 @@ def mink_compare(ours: dict, P, results: dict, mink_rows: int | None = None) -> 
                       str(lam): float(1000 * r.mean()) for lam, (r, _) in sweep.items()},
                   "rows": k, "iterations": 12, "solver": "daqp",
                   "version": "mink 1.3.0", "cpu": _cpu_model()},
+         "ours_le_mink_fraction": ours_le,
          "ours_residual_mm": float(1000 * ours_res.mean()),
          "ours_residual_mm_median": float(1000 * np.median(ours_res)),
          # poses/s ratio = our poses/s x mink's seconds per pose
@@ -268,10 +279,35 @@ def mink_compare(ours: dict, P, results: dict, mink_rows: int | None = None) -> 
   print(f"mink (damping {best}): {mdt * 1e3:.1f} ms/pose, residual {1000 * mres.mean():.3f} mm "
         f"(median {1000 * np.median(mres):.3f}); ours on the same rows "
         f"{out['ours_residual_mm']:.3f} mm (median "
-        f"{out['ours_residual_mm_median']:.3f}); throughput ratio CPU "
+        f"{out['ours_residual_mm_median']:.3f}), ours <= mink + 1 um on "
+        f"{100 * ours_le:.0f} % of rows; throughput ratio CPU "
         f"{out['cpu_speedup_vs_mink']:.0f}x"
         + (f", GPU {out['gpu_speedup_vs_mink']:.0f}x" if gpu else ""), flush=True)
   return out
+
+
+SECOND_SET_OBJECTS = 30
+
+
+def second_object_set(n: int, seed: int) -> dict:
+  """Our 12-iteration residual against mink's on a second procedural set.
+
+  `_objects(n, seed)` with n = 30 draws other instances than the main set's
+  first rows (its per-category count differs), so the comparison is not tuned
+  to one set. CPU, every row.
+  """
+  from second_grasp_jax.ik import kinematics, solver
+  with tempfile.TemporaryDirectory() as tmp:
+    _, meshes, masks, source = _objects(n, seed, pathlib.Path(tmp))
+  maps = _maps(meshes, masks, seed)
+  P, N, V = maps["points"], maps["normals"], maps["valid"]
+  fn = solver.batched_solver(kinematics.load_kinematics("shadow"),
+                             solver.SolverParams(iterations=12))
+  out = mink_compare(fn(P, N, V), P, {"cpu_poses_per_s_12": 0.0})
+  return {"objects": len(meshes), "object_source": source, "seed": seed,
+          "mink": out["mink"], "ours_residual_mm": out["ours_residual_mm"],
+          "ours_residual_mm_median": out["ours_residual_mm_median"],
+          "ours_le_mink_fraction": out["ours_le_mink_fraction"]}
 
 
 def _throughput_only(results: dict, P, N, V, k: int, out_json, out_md) -> dict:
@@ -316,7 +352,7 @@ def merge_throughput(full: dict, quick: dict) -> dict:
   gpu = quick.get("gpu_poses_per_s_12")
   if not gpu:
     return out
-  for key in ("gpu_poses_per_s_12", "gpu_batch", "gpu_device"):
+  for key in ("gpu_poses_per_s_12", "gpu_poses_per_s", "gpu_batch", "gpu_device"):
     out[key] = quick.get(key)
   mink = full.get("mink") or {}
   out["gpu_speedup_vs_mink"] = gpu * mink["s_per_pose"] if mink else None
@@ -409,13 +445,24 @@ def _write(results: dict, out_json, out_md) -> None:
       f"| CPU ({results['cpu']}, batch {results['cpu_batch']}) | "
       f"{results['cpu_poses_per_s_12']:.0f} |",
       "",
+  ]
+  by_it = results.get("gpu_poses_per_s")
+  if by_it:
+    lines += [
+        f"GPU poses/s by iterations (batch {results.get('gpu_batch')}): "
+        + ", ".join(f"{k}: {v:.0f}" for k, v in by_it.items()) + ".",
+        "",
+    ]
+  lines += [
       f"mink 1.3.0 (daqp, same targets, masks and h0, 12 iterations, "
       f"damping {mk.get('damping', 0.02)} (its best of {list(MINK_DAMPING)}), "
       f"{mk['rows']} rows, CPU, serial, one warm-up row untimed): "
       f"{mk['s_per_pose'] * 1e3:.1f} ms/pose, "
       f"residual {mk['residual_mm']:.3f} mm mean / {mk['residual_mm_median']:.3f} "
       f"median; ours on the same rows {results['ours_residual_mm']:.3f} / "
-      f"{results['ours_residual_mm_median']:.3f} mm; CPU throughput ratio "
+      f"{results['ours_residual_mm_median']:.3f} mm, ours <= mink + 1 um on "
+      f"{100 * results.get('ours_le_mink_fraction', float('nan')):.0f} % of the "
+      "rows; CPU throughput ratio "
       f"{results['cpu_speedup_vs_mink']:.0f}x"
       + (f", GPU throughput ratio {results['gpu_speedup_vs_mink']:.0f}x (GPU "
          "poses/s x this mink's s/pose)." if results.get("gpu_speedup_vs_mink")
@@ -426,10 +473,13 @@ def _write(results: dict, out_json, out_md) -> None:
   if second:
     sm = second["mink"]
     lines += [
-        f"Second object set (`{second['command']}`, {second['objects']} objects, "
-        f"{second['device']}): mink (damping {sm.get('damping')}) residual "
-        f"{sm['residual_mm']:.3f} mm mean on {sm['rows']} rows against ours "
-        f"{second['ours_residual_mm']:.3f} mm.",
+        f"Second object set ({second['objects']} objects, "
+        f"{second.get('object_source', '')}, seed {second.get('seed')}; "
+        f"{second.get('device', results['device'])}): mink (damping "
+        f"{sm.get('damping')}) residual {sm['residual_mm']:.3f} mm mean on "
+        f"{sm['rows']} rows against ours {second['ours_residual_mm']:.3f} mm"
+        + (f"; ours <= mink + 1 um on {100 * second['ours_le_mink_fraction']:.0f} %"
+           " of the rows." if "ours_le_mink_fraction" in second else "."),
         "",
     ]
   host = results.get("gpu_host")
@@ -480,7 +530,7 @@ def main(argv=None) -> int:
     return 0
   n = a.objects or (20 if a.quick else 100)
   run(n_objects=n, quick=a.quick, seed=a.seed,
-      mink_rows=a.mink_rows or (10 if a.quick else 30), throughput_batch=a.batch,
+      mink_rows=a.mink_rows or (10 if a.quick else None), throughput_batch=a.batch,
       out_json=a.json, out_md=a.md, maps_dir=a.maps, objects_dir=a.objects_dir,
       throughput_only=a.throughput_only)
   return 0

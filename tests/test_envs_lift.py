@@ -427,3 +427,42 @@ def test_mass_scale_is_drawn_per_world_in_its_range():
   with pytest.raises(ValueError, match="randomize.mass_scale"):
     envs.load("ShadowLift", config_overrides={**SMALL,
                                               "randomize.mass_scale": (2.0, 1.0)})
+
+
+def test_object_scales_repeat_each_row_scaled_about_the_origin(tmp_path, env):
+  """randomize.object_scales: K x len(scales) rows; geometry, points and targets
+  x s, mass x s^3, inertia x s^5; the pseudo pose's wrist moves with the
+  contact region (checked through the env's own wrist FK)."""
+  nq, tips = len(env.index.hand_qpos), len(env.index.fingertip_sites)
+  objects, contact, ik = _write_run(tmp_path, nq, tips)
+  h = np.zeros((4, nq))
+  h[:, :3] = [0.01, -0.02, 0.15]
+  h[:, 3] = np.pi
+  poses = dict(np.load(ik / "pseudo_poses.npz"))
+  np.savez(ik / "pseudo_poses.npz", **{**poses, "h": h})
+  dirs = {"data.objects_dir": str(objects), "data.contact_dir": str(contact),
+          "data.pseudo_pose_dir": str(ik)}
+  e = envs.load("ShadowLift", config_overrides={
+      **SMALL, **dirs, "randomize.object_scales": (1.0, 1.25)})
+  assert e.row_names == ["cube#0", "cube#0@x1.25", "bar#0", "bar#0@x1.25",
+                         "bar#1", "bar#1@x1.25"]
+  b = e.bank
+  np.testing.assert_array_equal(b.object_index, [0, 0, 1, 1, 1, 1])
+  s = 1.25
+  np.testing.assert_allclose(b.box_half[3][b.box_valid[3] > 0],
+                             s * b.box_half[2][b.box_valid[2] > 0], rtol=1e-6)
+  np.testing.assert_allclose(b.contact_points[3], s * b.contact_points[2],
+                             rtol=1e-5, atol=1e-7)
+  np.testing.assert_allclose(b.mass[1::2], s ** 3 * b.mass[::2], rtol=1e-5)
+  np.testing.assert_allclose(b.inertia_diag[1::2], s ** 5 * b.inertia_diag[::2],
+                             rtol=1e-5)
+  np.testing.assert_allclose(b.top[1::2], s * b.top[::2], rtol=1e-5)
+  maps = np.load(contact / "contact_maps.npz")
+  centroid = maps["points"][1].mean(0)  # bar#0's valid points (all valid)
+  wrist = [np.asarray(lift.wrist_fk(e._chain, jnp.asarray(b.pseudo_h[k, :6]))[0])  # pylint: disable=protected-access
+           for k in (2, 3)]
+  np.testing.assert_allclose(wrist[1] - wrist[0], (s - 1) * centroid, atol=1e-6)
+  np.testing.assert_allclose(b.pseudo_h[3, 6:], b.pseudo_h[2, 6:])
+  with pytest.raises(ValueError, match="randomize.object_scales"):
+    envs.load("ShadowLift", config_overrides={**SMALL, **dirs,
+                                              "randomize.object_scales": ()})

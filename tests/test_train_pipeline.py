@@ -212,3 +212,25 @@ def test_time_budget_reruns_training_but_keeps_its_checkpoints():
   assert fp_s["eval"] != fp_l["eval"]
   ck = lambda c: pipeline.checkpoint_fingerprint(c, pipeline.fingerprints(c)["ik"])
   assert ck(short) == ck(longer) != ck(other)
+
+
+def test_gpu_env_overrides_are_env_keys_and_eval_switches_randomisation_off(
+    monkeypatch, tmp_path):
+  from second_grasp_jax import envs
+  from second_grasp_jax.train import envio
+  cfg = config.default_config("gpu")
+  dirs = {k: tmp_path / k for k in ("objects", "contact", "ik")}
+  over = envio.env_overrides(cfg, dirs)
+  assert over["randomize.object_scales"] == (0.8, 1.0, 1.25)
+  from second_grasp_jax import config as cfglib
+  from second_grasp_jax.envs import lift
+  lift.validate_config(cfglib.apply_overrides(envs.default_config("ShadowLift"),
+                                              over))  # every key exists, valid
+  seen = {}
+  monkeypatch.setattr(envs, "load", lambda name, config_overrides: seen.update(
+      config_overrides) or "env")
+  monkeypatch.setattr(envio, "object_splits", lambda _: [])
+  envio.eval_env(cfg, dirs)
+  assert seen["randomize.mass_scale"] == (1.0, 1.0)
+  assert seen["randomize.object_scales"] == (1.0,)
+  assert seen["impl"] == "warp"

@@ -88,9 +88,11 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   """`split -> (env, rows)` over one env holding every row.
 
   Evaluation sees the objects as they were made: training's mass
-  randomisation (`randomize.mass_scale` in env.overrides) is switched off.
+  randomisation and scaled copies (`randomize.mass_scale`,
+  `randomize.object_scales` in env.overrides) are switched off.
   """
-  env = _load_full(cfg, dirs, {"randomize.mass_scale": (1.0, 1.0)})
+  env = _load_full(cfg, dirs, {"randomize.mass_scale": (1.0, 1.0),
+                               "randomize.object_scales": (1.0,)})
   splits = object_splits(pathlib.Path(dirs["objects"]))
   return lambda split: (env, split_rows(env.bank, splits, split))
 

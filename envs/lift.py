@@ -30,6 +30,7 @@ from second_grasp_jax.envs import hand as hand_lib
 from second_grasp_jax.envs import object_bank as bank_lib
 from second_grasp_jax.envs import rewards
 from second_grasp_jax.envs import scene as scene_lib
+from second_grasp_jax.progress import warn
 
 REWARD_TERMS = ("pose", "contact", "approach", "lift", "goal", "bonus")
 HAND_FOR_ENV = {"ShadowLift": "shadow", "AllegroLift": "allegro",
@@ -96,6 +97,10 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       table_collision="plane",    # "plane" (fast) or "box"
       hand_table_collision=True,
       wrist_hinge_range=6.2832,   # +-rad; widened so palm-down is not at a limit
+      # m, world: the wrist z slide's upper limit (the hands package's is 1.0).
+      # The hand starts above tall objects (hand_init.object_clearance); at 1.0
+      # a 25 cm knife standing on end (x1.25 copies) left it short by 8 cm.
+      wrist_z_max=1.4,
       table_friction=1.0,
       object_friction=1.0,
       object_condim=4,
@@ -164,6 +169,8 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
   for key in ("warp.max_worlds", "warp.contacts_per_world", "warp.njmax"):
     if not cfg_get(key) >= 1:
       bad(key, "must be >= 1")
+  if not cfg.wrist_z_max > 0.9:
+    bad("wrist_z_max", "must be above the lift goal (> 0.9 m)")
   for key in ("ctrl_dt", "sim_dt"):
     if not cfg_get(key) > 0:
       bad(key, "must be > 0")
@@ -287,6 +294,7 @@ class LiftEnv:
     if not self.row_names:
       self.row_names = [f"row{k}" for k in range(bank.size)]
     self._setup_init_pose()
+    self._warn_hand_starts_inside()
 
   # --------------------------------------------------------------------------
   # Properties (Playground names).
@@ -463,6 +471,34 @@ class LiftEnv:
     row = jax.random.randint(key, (), 0, self._bank.size)
     return self.reset_with_object(rng, row)
 
+  def _spawn_z_and_hand_lift(self, row):
+    """(spawn z of the object's origin, rise of the hand's start) for bank rows.
+
+    The origin starts `spawn_height` above the table top, higher if the object
+    would otherwise start less than 1 cm above it. The hand rises where the
+    object's top would come within `hand_init.object_clearance` of the open
+    hand's lowest point (no start inside the object). `row`: () or (R,) ints.
+    """
+    cfg = self._config
+    top = 2 * scene_lib.TABLE_HALF[2]
+    spawn_z = top + jnp.maximum(cfg.spawn_height, 0.01 - self._bank.bottom[row])
+    lift = jnp.maximum(0.0, spawn_z + self._bank.top[row]
+                       + cfg.hand_init.object_clearance - (top + self._hand_low))
+    return spawn_z, lift
+
+  def _warn_hand_starts_inside(self) -> None:
+    """Names the rows whose hand start the wrist z limit keeps too low."""
+    _, lift = self._spawn_z_and_hand_lift(jnp.arange(self._bank.size))
+    z0 = float(self._qpos0[self._idx.wrist_qpos[2]])
+    short = np.asarray(z0 + lift) - self._wrist_z_max
+    bad = np.flatnonzero(short > 1e-3)
+    if bad.size:
+      names = ", ".join(self.row_names[k] for k in bad[:5])
+      warn(f"{bad.size} bank rows start with the hand up to "
+                    f"{1000 * short.max():.0f} mm short of clearing the object "
+                    f"(wrist_z_max={self._wrist_z_max:g} m): {names}"
+                    + (", ..." if bad.size > 5 else ""))
+
   def reset_with_object(self, rng: jax.Array, row: jax.Array) -> State:
     """Resets one world holding bank row `row` (() int32)."""
     cfg = self._config
@@ -475,10 +511,7 @@ class LiftEnv:
                             maxval=cfg.spawn_xy_noise)
     yaw = jax.random.uniform(k_yaw, (), minval=-cfg.spawn_yaw_noise,
                              maxval=cfg.spawn_yaw_noise)
-    top = 2 * scene_lib.TABLE_HALF[2]
-    # origin spawn_height above the top, raised if the object would otherwise
-    # start less than 1 cm above the table
-    spawn_z = top + jnp.maximum(cfg.spawn_height, 0.01 - self._bank.bottom[row])
+    spawn_z, lift = self._spawn_z_and_hand_lift(row)
     obj_pos = jnp.stack([xy[0], xy[1], spawn_z])
     obj_quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
     qpos = self._qpos0
@@ -486,10 +519,6 @@ class LiftEnv:
     qpos = qpos.at[idx.object_qpos + 3:idx.object_qpos + 7].set(obj_quat)
     qpos = qpos.at[idx.wrist_qpos[:2]].add(xy)  # the hand follows the object
     ctrl = self._ctrl0.at[idx.wrist_ctrl[:2]].add(xy)
-    # Raise the hand where the object's top would come within
-    # hand_init.object_clearance of the hand's lowest point (no start inside it).
-    lift = jnp.maximum(0.0, spawn_z + self._bank.top[row]
-                       + cfg.hand_init.object_clearance - (top + self._hand_low))
     z = jnp.minimum(qpos[idx.wrist_qpos[2]] + lift, self._wrist_z_max)
     qpos = qpos.at[idx.wrist_qpos[2]].set(z)
     ctrl = ctrl.at[idx.wrist_ctrl[2]].set(
@@ -502,7 +531,7 @@ class LiftEnv:
       data = mjx.kinematics(model, data)
     else:
       data = mjx.forward(model, data)
-    goal = jnp.array([xy[0], xy[1], top + cfg.goal_height])
+    goal = jnp.array([xy[0], xy[1], 2 * scene_lib.TABLE_HALF[2] + cfg.goal_height])
     n_fingers = len(idx.finger_ctrl)
     info = {
         "rng": rng,

@@ -63,17 +63,23 @@ class SceneIndex:
   goal_site: int
 
 
+def _set_joint_range(spec: mujoco.MjSpec, name: str, lo: float, hi: float) -> None:
+  """The joint's range and its position actuators' control range (in place)."""
+  spec.joint(name).range = [lo, hi]
+  for act in spec.actuators:
+    if act.target == name:
+      act.ctrlrange = [lo, hi]
+      act.inheritrange = 0.0
+
+
 def _configure_hand(spec: mujoco.MjSpec, hand: hand_lib.HandInfo,
-                    hinge_range: float) -> None:
-  """Sets the hand's collision bits, gravity compensation and wrist hinge range
-  (in place)."""
+                    hinge_range: float, z_max: float) -> None:
+  """Sets the hand's collision bits, gravity compensation, wrist hinge range and
+  the wrist z slide's upper limit (in place)."""
   for name in hand.wrist_joints[3:]:
-    joint = spec.joint(name)
-    joint.range = [-hinge_range, hinge_range]
-    for act in spec.actuators:
-      if act.target == name:
-        act.ctrlrange = [-hinge_range, hinge_range]
-        act.inheritrange = 0.0
+    _set_joint_range(spec, name, -hinge_range, hinge_range)
+  z_name = hand.wrist_joints[2]
+  _set_joint_range(spec, z_name, float(spec.joint(z_name).range[0]), z_max)
   for geom in spec.geoms:
     if geom.contype == 0 and geom.conaffinity == 0:
       continue
@@ -150,7 +156,7 @@ def build(hand: hand_lib.HandInfo, config) -> tuple[mujoco.MjModel, SceneIndex]:
 
   # Hand: attached at the world origin; its wrist joints place it.
   hand_spec = hand.spec.copy()
-  _configure_hand(hand_spec, hand, config.wrist_hinge_range)
+  _configure_hand(hand_spec, hand, config.wrist_hinge_range, config.wrist_z_max)
   frame = world.add_frame()
   with warnings.catch_warnings():
     warnings.simplefilter("ignore")

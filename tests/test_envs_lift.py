@@ -379,7 +379,9 @@ def test_warp_buffer_defaults_cover_a_scripted_grasp():
 def test_the_hand_starts_clear_of_tall_objects(env):
   """Worlds whose object reaches up to the open hand get the hand raised by the
   difference (plus hand_init.object_clearance); short objects keep it."""
-  tall = env.bank.replace(top=env.bank.top + 0.10)  # 10 cm taller, same boxes
+  # 25 cm taller, same boxes: the hand must rise past the hands package's 1 m
+  # wrist z limit (env wrist_z_max)
+  tall = env.bank.replace(top=env.bank.top + 0.25)
   env_tall = lift.LiftEnv(env.config, bank=tall)
   rows = jnp.arange(2)
   keys = jax.random.split(jax.random.PRNGKey(0), 2)
@@ -397,6 +399,17 @@ def test_the_hand_starts_clear_of_tall_objects(env):
   short = jax.jit(jax.vmap(env.reset_with_object))(keys, rows)
   np.testing.assert_allclose(np.asarray(short.data.qpos)[:, wz],
                              float(env._qpos0[wz]), atol=1e-6)  # pylint: disable=protected-access
+
+
+def test_rows_the_wrist_limit_keeps_inside_are_named(env, capsys):
+  tall = env.bank.replace(top=env.bank.top + 0.25)
+  lift.LiftEnv(env.config, bank=tall)
+  assert "short of clearing" not in capsys.readouterr().err
+  from second_grasp_jax import config as cfglib
+  low = cfglib.apply_overrides(env.config, {"wrist_z_max": 1.0})
+  lift.LiftEnv(low, bank=tall)
+  err = capsys.readouterr().err
+  assert "bank rows start with the hand" in err and "row0" in err
 
 
 def test_mass_scale_matches_mujoco_on_the_scaled_body(env):

@@ -129,3 +129,42 @@ def test_episode_records_fall_back_to_the_env_success_flags():
   np.testing.assert_array_equal(rec["success_latched"], [True, True])
   np.testing.assert_array_equal(rec["touched"], [True, False])
   assert np.isnan(rec["sad"]).all()
+
+
+def test_outcomes_split_failures_by_where_they_stopped():
+  """One episode per outcome, checked against the rule written out by hand."""
+  alive = np.ones((5, 6), bool)
+  alive[4, 3:] = False  # dies before it could be held
+  far, near = 0.2, 0.01
+  goal = np.array([[far, near, near, near, far, far],   # held 3 steps: success
+                   [far] * 6,                            # never lifted
+                   [far] * 6,                            # lifted, never near
+                   [far, near, far, near, far, far],     # reached, not held
+                   [far, far, far, near, near, near]])  # near only after death
+  height = np.array([[0.1, 0.2, 0.4, 0.4, 0.4, 0.4],
+                     [0.1, 0.1, 0.12, 0.11, 0.1, 0.1],   # rose 2 cm < 5 cm
+                     [0.1, 0.2, 0.3, 0.2, 0.1, 0.1],
+                     [0.1, 0.4, 0.4, 0.4, 0.4, 0.4],
+                     [0.1, 0.1, 0.1, 0.4, 0.4, 0.4]])    # rise after death ignored
+  codes = metrics.outcomes(goal, height, alive, radius=0.05, hold_steps=3,
+                           lift_threshold=0.05)
+  names = [metrics.OUTCOMES[c] for c in codes]
+  assert names == ["success", "not_lifted", "lifted_not_reached",
+                   "reached_not_held", "not_lifted"]
+  shares = metrics.outcome_shares(codes)
+  assert shares == {"success": 0.2, "not_lifted": 0.4, "lifted_not_reached": 0.2,
+                    "reached_not_held": 0.2}
+
+
+def test_episode_records_carry_outcomes_when_the_env_reports_height():
+  class C:
+    class eval:
+      success_radius, success_steps, isr_threshold, lift_threshold = 0.05, 2, 0.04, 0.05
+  alive = np.ones((2, 4), bool)
+  raw = {"alive": alive, "goal_dist": np.array([[0.1, 0.0, 0.0, 0.0],
+                                                [0.1, 0.1, 0.1, 0.1]]),
+         "object_height": np.array([[0.1, 0.3, 0.4, 0.4], [0.1, 0.1, 0.1, 0.1]])}
+  rec = evaluate.episode_records(raw, C)
+  np.testing.assert_array_equal(rec["outcome"], [0, 1])
+  assert "outcome" not in evaluate.episode_records(
+      {k: v for k, v in raw.items() if k != "object_height"}, C)

@@ -190,6 +190,11 @@ def test_evaluate_writes_reports_per_split_category_and_intent(killed_and_resume
   assert set(per_cat) <= {"mug", "bottle", "kettle"}
   md = (tmp_path / "eval.md").read_text()
   assert "| train |" in md and "per category" in md
+  shares = overall["outcomes"]
+  assert sum(shares.values()) == pytest.approx(1.0)
+  assert shares["success"] == pytest.approx(overall["gsr"]["value"])
+  assert episodes["outcome"].shape == episodes["success"].shape
+  assert "where episodes stopped" in md
   assert io.read_json(tmp_path / "eval.json")["splits"]["train"]["overall"]["episodes"] == 12
 
 

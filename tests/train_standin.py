@@ -4,8 +4,8 @@ A point "hand" with `n_joints` joints moves in 3D; the "object" lifts once the
 hand is within reach and the joints are closed. Observations are
 `{"state": (8 + n_joints,), "privileged_state": (11 + n_joints,)}`; metrics hold
 `reward/*` terms, `success` (sticky: 1 from the step the hold rule first holds),
-`goal_dist` (m) and `sad` (m); info holds `joint_pos`, `object_index`,
-`intent_index`.
+`goal_dist` (m), `sad` (m) and `object_height` (m); info holds `joint_pos`,
+`object_index`, `intent_index`.
 """
 
 import jax
@@ -58,7 +58,7 @@ class StandInGraspEnv(base.Env):
     }
     metrics = {"reward/approach": jnp.zeros(()), "reward/lift": jnp.zeros(()),
                "success": jnp.zeros(()), "goal_dist": jnp.zeros(()),
-               "sad": jnp.zeros(())}
+               "sad": jnp.zeros(()), "object_height": jnp.zeros(())}
     info = {"joint_pos": ps["joints"], "object_index": obj_index,
             "intent_index": intent_index}
     return base.State(pipeline_state=ps, obs=self._obs(ps), reward=jnp.zeros(()),
@@ -82,7 +82,7 @@ class StandInGraspEnv(base.Env):
     r_lift = jnp.where(grasp, 1.0 - goal_dist, 0.0)
     metrics = {"reward/approach": r_approach, "reward/lift": r_lift,
                "success": succeeded, "goal_dist": goal_dist,
-               "sad": d}
+               "sad": d, "object_height": obj[2]}
     info = {**state.info, "joint_pos": joints}
     return state.replace(pipeline_state=ps, obs=self._obs(ps),
                          reward=r_approach + r_lift, metrics=metrics, info=info)

@@ -135,6 +135,9 @@ def _base() -> dict[str, Any]:
           "success_radius": 0.05,  # m, object to lift goal
           "success_steps": 20,  # consecutive steps (the paper's rule)
           "isr_threshold": 0.04,  # m, SAD threshold of ISR
+          # m: an object that rose more than this above its first-step height
+          # counts as lifted in the failure breakdown (metrics.outcomes)
+          "lift_threshold": 0.05,
           "confidence": 0.95,
           "bootstrap_samples": 2000,
           "num_videos": 2,

@@ -17,6 +17,10 @@ What the env must expose (first name found in `state.metrics`, then
   sad ()         fingertip-contact distance to the intended region (m)
   joint_pos (J,) the hand's joint configuration (`theta` in envs.LiftEnv)
   touched ()     1 when the fingertips touch the intended region (`contact/b`)
+  object_height () the object's height above the table (m): optional; with it,
+                 failed episodes are split by where they stopped (not lifted,
+                 lifted but never at the goal, at the goal but not held;
+                 `metrics.outcomes`)
   object_index (), intent_index ()  the episode's (object, intent), or the env's
                  bank row (`object_id`) mapped through `env.bank`.
 """
@@ -41,13 +45,16 @@ KEYS = {
     "sad": ("sad", "contact/sad"),
     "joint_pos": ("joint_pos", "theta"),
     "touched": ("touched_intended_part", "contact/b"),
+    "object_height": ("object_height",),
     "success": ("success",),
     "success_latched": ("success_latched",),
     "row": ("object_id",),
     "object_index": ("object_index",),
     "intent_index": ("intent_index",),
 }
-PER_STEP = ("goal_dist", "sad", "joint_pos", "touched", "success", "success_latched")
+DEFAULT_LIFT_THRESHOLD = 0.05  # m; train.config's eval.lift_threshold
+PER_STEP = ("goal_dist", "sad", "joint_pos", "touched", "success", "success_latched",
+            "object_height")
 AT_RESET = ("row", "object_index", "intent_index")
 
 
@@ -131,6 +138,12 @@ def episode_records(raw: Mapping[str, np.ndarray], cfg) -> dict[str, np.ndarray]
     rec["touched"] = metrics_lib.last_alive(raw["touched"], alive) > 0.5
   else:
     rec["touched"] = np.isfinite(rec["sad"]) & (rec["sad"] < cfg.eval.isr_threshold)
+  if "goal_dist" in raw and "object_height" in raw:
+    rec["outcome"] = metrics_lib.outcomes(
+        raw["goal_dist"], raw["object_height"], alive, cfg.eval.success_radius,
+        cfg.eval.success_steps,
+        # configs saved before the key existed evaluate with its default
+        getattr(cfg.eval, "lift_threshold", DEFAULT_LIFT_THRESHOLD))
   return rec
 
 
@@ -196,10 +209,13 @@ def evaluate_split(env, policy_fn, cfg, num_episodes: int, split: str,
 
 
 def summarize_records(rec: Mapping[str, np.ndarray], cfg) -> dict[str, Any]:
-  return metrics_lib.summarize(
+  out = metrics_lib.summarize(
       rec["success"], rec["success_latched"], rec["sad"], rec["joints"],
       isr_threshold=cfg.eval.isr_threshold, confidence=cfg.eval.confidence,
       bootstrap_samples=cfg.eval.bootstrap_samples, seed_index=rec["seed"])
+  if "outcome" in rec:
+    out["outcomes"] = metrics_lib.outcome_shares(rec["outcome"])
+  return out
 
 
 def breakdown(rec: Mapping[str, np.ndarray], cfg,
@@ -249,6 +265,21 @@ def _fmt_mean(m: Mapping[str, Any], digits: int = 2) -> str:
   return f"{v:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
+def _outcome_table(split: str, groups: Mapping[str, Mapping[str, Any]]) -> list[str]:
+  """Where episodes stopped (metrics.OUTCOMES, % of episodes) per group."""
+  groups = {k: v for k, v in groups.items() if "outcomes" in v}
+  if not groups:
+    return []
+  names = metrics_lib.OUTCOMES
+  lines = [f"\n## {split}: where episodes stopped (% of episodes)\n\n",
+           "| category | " + " | ".join(n.replace("_", " ") for n in names) + " |\n",
+           "|---|" + "---|" * len(names) + "\n"]
+  for c, g in groups.items():
+    lines.append(f"| {c} | " + " | ".join(f"{100 * g['outcomes'][n]:.1f}"
+                                          for n in names) + " |\n")
+  return lines
+
+
 def markdown_table(report: Mapping[str, Any]) -> str:
   """The eval.md text: one row per split, then per-category and intent rows."""
   head = ("| split | episodes | GSR % (20-step) | GSR % (latched) | mSAD cm | ISR % "
@@ -272,6 +303,7 @@ def markdown_table(report: Mapping[str, Any]) -> str:
       lines += [f"\n## {split}: per category\n\n", head.replace("split", "category")]
       for c, cs in s["per_category"].items():
         lines.append(row(c, cs))
+      lines += _outcome_table(split, {"all": s["overall"], **s["per_category"]})
     if s["intents"]:
       lines += [f"\n## {split}: intent-conditioned (objects with several intents)\n\n",
                 "| object:intent | episodes | touched requested part % | GSR |\n"

@@ -51,6 +51,37 @@ def latched_success(goal_dist: np.ndarray, alive: np.ndarray,
   return np.any((np.asarray(goal_dist) < radius) & np.asarray(alive, bool), axis=1)
 
 
+OUTCOMES = ("success", "not_lifted", "lifted_not_reached", "reached_not_held")
+
+
+def outcomes(goal_dist: np.ndarray, object_height: np.ndarray, alive: np.ndarray,
+             radius: float, hold_steps: int, lift_threshold: float) -> np.ndarray:
+  """(E,) index into OUTCOMES of each episode: where a failed one stopped.
+
+  success: the 20-step rule held; reached_not_held: within `radius` of the goal
+  on some step (the latched rule) but not for `hold_steps` in a row;
+  lifted_not_reached: the object rose more than `lift_threshold` above its
+  height on the first step, never reaching the goal; not_lifted: neither.
+
+  Args:
+    goal_dist, object_height: (E, T) per step (m); alive: (E, T) bool.
+  """
+  alive = np.asarray(alive, bool)
+  h = np.asarray(object_height, np.float64)
+  rise = np.where(alive, h, -np.inf).max(axis=1) - h[:, 0]
+  held = hold_success(goal_dist, alive, radius, hold_steps)
+  reached = latched_success(goal_dist, alive, radius)
+  return np.where(held, 0, np.where(reached, 3, np.where(rise > lift_threshold, 2,
+                                                            1))).astype(np.int32)
+
+
+def outcome_shares(codes: np.ndarray) -> dict[str, float]:
+  """Share of episodes per OUTCOMES name."""
+  codes = np.asarray(codes)
+  n = max(codes.size, 1)
+  return {name: float(np.sum(codes == k) / n) for k, name in enumerate(OUTCOMES)}
+
+
 def last_alive(values: np.ndarray, alive: np.ndarray) -> np.ndarray:
   """`values (E, T, ...)` at each episode's last live step -> `(E, ...)`."""
   alive = np.asarray(alive, bool)

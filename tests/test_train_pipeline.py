@@ -42,6 +42,14 @@ def test_a_saved_config_json_loads_back(tmp_path):
   again = config.load(str(tmp_path / "c.json"), ["ppo.learning_rate=1e-4"])
   assert again.seed == 7 and again.ppo.learning_rate == 1e-4
   assert again.ppo.num_envs == cfg.ppo.num_envs
+  # A config saved before a key existed gets the preset's default for it.
+  old = cfg.to_dict()
+  del old["eval"]["lift_threshold"]
+  old["ablate"]["variants"] = {"only": ()}
+  io.write_json(tmp_path / "old.json", old)
+  again = config.load(str(tmp_path / "old.json"), ["eval.object_scale=0.5"])
+  assert again.eval.lift_threshold == 0.05 and again.eval.object_scale == 0.5
+  assert again.seed == 7 and list(again.ablate.variants) == ["only"]
 
 
 class FakeStages:
@@ -234,3 +242,27 @@ def test_gpu_env_overrides_are_env_keys_and_eval_switches_randomisation_off(
   assert seen["randomize.mass_scale"] == (1.0, 1.0)
   assert seen["randomize.object_scales"] == (1.0,)
   assert seen["impl"] == "warp"
+
+
+def test_eval_diagnosis_keys_set_size_mass_and_categories(monkeypatch, tmp_path):
+  import types
+  from second_grasp_jax import envs, objects
+  from second_grasp_jax.train import envio
+  cfg = config.load("cpu-smoke", ["eval.object_scale=0.6", "eval.mass_scale=0.5",
+                                  "eval.categories=('kettle',)"])
+  dirs = {k: tmp_path / k for k in ("objects", "contact", "ik")}
+  seen = {}
+  bank = types.SimpleNamespace(object_index=np.array([0, 1, 1, 2]))
+  monkeypatch.setattr(envs, "load", lambda name, config_overrides: seen.update(
+      config_overrides) or types.SimpleNamespace(bank=bank))
+  monkeypatch.setattr(envio, "object_splits", lambda _: ["test_unseen"] * 3)
+  cats = ["mug", "kettle", "kettle"]
+  monkeypatch.setattr(objects, "load_manifest", lambda _: types.SimpleNamespace(
+      objects=[types.SimpleNamespace(category=c) for c in cats]))
+  env, rows = envio.eval_env(cfg, dirs)("test_unseen")
+  assert seen["randomize.mass_scale"] == (0.5, 0.5)
+  assert seen["randomize.object_scales"] == (0.6,)
+  np.testing.assert_array_equal(rows, [1, 2, 3])  # object 0 (the mug) left out
+  bad = config.load("cpu-smoke", ["eval.categories=('teapot',)"])
+  with pytest.raises(ValueError, match="teapot"):
+    envio.eval_env(bad, dirs)

@@ -138,6 +138,11 @@ def _base() -> dict[str, Any]:
           # m: an object that rose more than this above its first-step height
           # counts as lifted in the failure breakdown (metrics.outcomes)
           "lift_threshold": 0.05,
+          # Diagnosis (train.envio.eval_env): every object at this uniform size
+          # (mass x s^3) and mass factor, only these categories (empty: all).
+          "object_scale": 1.0,
+          "mass_scale": 1.0,
+          "categories": (),
           "confidence": 0.95,
           "bootstrap_samples": 2000,
           "num_videos": 2,
@@ -219,11 +224,28 @@ def default_config(preset: str = "cpu-smoke") -> cfglib.ConfigDict:
   return cfglib.locked(d)
 
 
+def _deep_update(base: dict[str, Any], saved: dict[str, Any]) -> dict[str, Any]:
+  """`base` with `saved`'s values over it, section by section (new dict)."""
+  out = dict(base)
+  for key, value in saved.items():
+    # ablate.variants is a user mapping, not a section: the saved one wins whole
+    if (key != "variants" and isinstance(value, dict)
+        and isinstance(out.get(key), dict)):
+      out[key] = _deep_update(out[key], value)
+    else:
+      out[key] = value
+  return out
+
+
 def load(preset_or_path: str, overrides=None) -> cfglib.ConfigDict:
   """A preset name or a saved config.json, with dotted overrides applied."""
   if preset_or_path.endswith(".json"):
     from second_grasp_jax import io
-    base = cfglib.from_dict(io.read_json(preset_or_path))
+    saved = io.read_json(preset_or_path)
+    # On top of its preset's defaults: keys added since it was saved exist
+    # (with their defaults), so --set reaches them.
+    preset = saved.get("name") if saved.get("name") in PRESETS else "cpu-smoke"
+    base = cfglib.from_dict(_deep_update(default_config(preset).to_dict(), saved))
   else:
     base = default_config(preset_or_path)
   cfg = cfglib.apply_overrides(base, overrides)

@@ -89,11 +89,26 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
 
   Evaluation sees the objects as they were made: training's mass
   randomisation and scaled copies (`randomize.mass_scale`,
-  `randomize.object_scales` in env.overrides) are switched off.
+  `randomize.object_scales` in env.overrides) are switched off. For
+  diagnosis, `eval.object_scale` / `eval.mass_scale` (default 1) evaluate every
+  object at one uniform size (mass x s^3 with it) / one mass factor, and
+  `eval.categories` (default: all) keeps only those categories' rows.
   """
-  env = _load_full(cfg, dirs, {"randomize.mass_scale": (1.0, 1.0),
-                               "randomize.object_scales": (1.0,)})
-  splits = object_splits(pathlib.Path(dirs["objects"]))
+  ev = cfg.eval
+  size = float(getattr(ev, "object_scale", 1.0))
+  mass = float(getattr(ev, "mass_scale", 1.0))
+  env = _load_full(cfg, dirs, {"randomize.mass_scale": (mass, mass),
+                               "randomize.object_scales": (size,)})
+  objects_dir = pathlib.Path(dirs["objects"])
+  splits = object_splits(objects_dir)
+  keep = tuple(getattr(ev, "categories", ()) or ())
+  if keep:
+    from second_grasp_jax import objects  # pylint: disable=g-import-not-at-top
+    cats = [o.category for o in objects.load_manifest(objects_dir).objects]
+    unknown = sorted(set(keep) - set(cats))
+    if unknown:
+      raise ValueError(f"eval.categories: no objects of {unknown} in {objects_dir}")
+    splits = [sp if c in keep else "" for sp, c in zip(splits, cats)]
   return lambda split: (env, split_rows(env.bank, splits, split))
 
 

@@ -229,7 +229,7 @@ def test_gpu_env_overrides_are_env_keys_and_eval_switches_randomisation_off(
   cfg = config.default_config("gpu")
   dirs = {k: tmp_path / k for k in ("objects", "contact", "ik")}
   over = envio.env_overrides(cfg, dirs)
-  assert over["randomize.object_scales"] == (0.8, 1.0, 1.25)
+  assert over["randomize.object_scales"] == (0.8, 1.0, 1.25, 1.5)
   from second_grasp_jax import config as cfglib
   from second_grasp_jax.envs import lift
   lift.validate_config(cfglib.apply_overrides(envs.default_config("ShadowLift"),

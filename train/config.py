@@ -194,10 +194,11 @@ def _gpu(d: dict[str, Any]) -> None:
   # Mass randomisation x [0.5, 3] (log-uniform, per world; evaluation uses the
   # true masses): the seen categories weigh 0.02-0.54 kg, household objects
   # (the unseen kettles: 1.2-1.5 kg) more. Each training row also comes at
-  # x0.8 and x1.25 size (constant density): the ten seen categories span few
-  # sizes, and the unseen kettles are larger than any of them.
+  # x0.8, x1.25 and x1.5 size (constant density): the 5.2-minute policy failed
+  # on the unseen kettles for their size, not their mass (docs/benchmarks/
+  # train.md), and a jar or can at x1.5 is kettle-sized.
   d["env"].update(overrides=("impl=warp", "randomize.mass_scale=(0.5, 3.0)",
-                             "randomize.object_scales=(0.8, 1.0, 1.25)"))
+                             "randomize.object_scales=(0.8, 1.0, 1.25, 1.5)"))
   # Playground LEAP-like settings (peers.md): 8192 envs, unroll 20-40, 32
   # minibatches, 4 updates per batch, gamma 0.99, lr 3e-4, entropy 1e-2.
   d["ppo"].update(num_timesteps=400_000_000, num_envs=8192, episode_length=200,

@@ -168,3 +168,10 @@ def test_episode_records_carry_outcomes_when_the_env_reports_height():
   np.testing.assert_array_equal(rec["outcome"], [0, 1])
   assert "outcome" not in evaluate.episode_records(
       {k: v for k, v in raw.items() if k != "object_height"}, C)
+
+
+def test_eval_batch_is_capped_on_the_cpu_only(capsys):
+  assert evaluate.eval_batch(4096, "gpu") == 4096
+  assert evaluate.eval_batch(8, "cpu") == 8
+  assert evaluate.eval_batch(64, "cpu") == evaluate.CPU_MAX_EVAL_ENVS
+  assert "lowered" in capsys.readouterr().err

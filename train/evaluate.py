@@ -159,6 +159,22 @@ def _bank_rows(env) -> tuple[np.ndarray, np.ndarray] | None:
   return np.asarray(bank.object_index), np.asarray(bank.intent_index)
 
 
+# On the 2-core CPU box (jax 0.10.2), rollouts of the gpu preset's policy
+# ((512, 256, 128), 200 steps) in batches of 32 or 64 stalled inside XLA's
+# execution (about 4 % CPU, no batch done in 5 min); batches of 16 ran at
+# about 3 s each.
+CPU_MAX_EVAL_ENVS = 16
+
+
+def eval_batch(max_envs: int, backend: str) -> int:
+  """Rollouts per jitted batch: `eval.max_envs`, at most 16 on the CPU."""
+  if backend == "cpu" and max_envs > CPU_MAX_EVAL_ENVS:
+    warn(f"eval.max_envs={max_envs} lowered to {CPU_MAX_EVAL_ENVS} on the CPU "
+         "(larger batches stalled XLA on a 2-core CPU; train/README.md)")
+    return CPU_MAX_EVAL_ENVS
+  return max_envs
+
+
 def evaluate_split(env, policy_fn, cfg, num_episodes: int, split: str,
                    rows: np.ndarray | None = None, rollout=None
                    ) -> dict[str, np.ndarray]:
@@ -176,7 +192,7 @@ def evaluate_split(env, policy_fn, cfg, num_episodes: int, split: str,
     if sweep.size == 0:
       raise ValueError(f"split {split!r} has no rows")
   # A fixed batch size: every split reuses the one compiled rollout.
-  batch = int(cfg.eval.max_envs)
+  batch = eval_batch(int(cfg.eval.max_envs), jax.default_backend())
   n_batches = math.ceil(num_episodes / batch)
   jobs = [(s, b) for s in cfg.eval.seeds for b in range(n_batches)]
   parts = []

@@ -161,8 +161,8 @@ def _bank_rows(env) -> tuple[np.ndarray, np.ndarray] | None:
 
 # On the 2-core CPU box (jax 0.10.2), rollouts of the gpu preset's policy
 # ((512, 256, 128), 200 steps) in batches of 32 or 64 stalled inside XLA's
-# execution (about 4 % CPU, no batch done in 5 min); batches of 16 ran at
-# about 3 s each.
+# execution (about 4 % CPU; no batch done in 5 min at 64, in 3 at 32);
+# batches of 16 ran at about 3 s each.
 CPU_MAX_EVAL_ENVS = 16
 
 

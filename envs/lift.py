@@ -495,9 +495,9 @@ class LiftEnv:
     if bad.size:
       names = ", ".join(self.row_names[k] for k in bad[:5])
       warn(f"{bad.size} bank rows start with the hand up to "
-                    f"{1000 * short.max():.0f} mm short of clearing the object "
-                    f"(wrist_z_max={self._wrist_z_max:g} m): {names}"
-                    + (", ..." if bad.size > 5 else ""))
+           f"{1000 * short.max():.0f} mm short of clearing the object "
+           f"(wrist_z_max={self._wrist_z_max:g} m): {names}"
+           + (", ..." if bad.size > 5 else ""))
 
   def reset_with_object(self, rng: jax.Array, row: jax.Array) -> State:
     """Resets one world holding bank row `row` (() int32)."""

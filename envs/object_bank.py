@@ -330,7 +330,7 @@ def scaled_inputs(collision: Mapping[str, Any], points: np.ndarray,
   (`pseudo_h[:3]`, world-aligned translations at the root of the hand chain)
   move by (s - 1) x the valid contact points' centroid, which keeps the hand on
   the grasped region (a fingertip is then off its scaled target by (s - 1) x its
-  offset from that centroid, a few mm for s in [0.8, 1.25]).
+  offset from that centroid).
 
   Returns:
     (collision, points, pseudo_h, fingertip_targets), new arrays.
@@ -339,6 +339,8 @@ def scaled_inputs(collision: Mapping[str, Any], points: np.ndarray,
   col = {k: np.asarray(v) for k, v in collision.items()}
   col["box_center"] = col["box_center"] * s
   col["box_half"] = col["box_half"] * s
+  if "piece_verts" in col:
+    col["piece_verts"] = col["piece_verts"] * s
   if "mass" in col:
     col["mass"] = col["mass"] * s ** 3
   for key, power in (("com", 1), ("inertia", 5)):

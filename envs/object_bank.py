@@ -460,10 +460,9 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
       targets = (np.zeros((num_fingers, 3)) if targets is None
                  else targets[r][:num_fingers])
       for scale in scales:
-        col, pts, h, tgt = ((cache[oi], maps["points"][r], poses["h"][r], targets)
-                            if scale == 1.0 else scaled_inputs(
-                                cache[oi], maps["points"][r], maps["valid"][r],
-                                poses["h"][r], targets, scale))
+        col, pts, h, tgt = scaled_inputs(cache[oi], maps["points"][r],
+                                         maps["valid"][r], poses["h"][r], targets,
+                                         scale)
         rows.append(make_row(name, col, pts, maps["valid"][r], h, tgt, max_boxes,
                              oi, ki, max_points=max_points))
         names.append(name if scale == 1.0 else f"{name}@x{scale:g}")

@@ -235,16 +235,19 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
   return results
 
 
-def mink_compare(ours: dict, P, results: dict, mink_rows: int | None = None) -> dict:
+def mink_compare(ours: dict, P, results: dict | None, mink_rows: int | None = None
+                 ) -> dict:
   """mink on the rows of `ours` (same targets, masks and h0), CPU, serial.
 
   Args:
     ours: our 12-iteration Shadow solve ("h0", "masks", "residual") of k rows.
     P: (>= k, N_POINTS, 3) the contact points of those rows.
-    results: holds cpu_poses_per_s_12 (and gpu_poses_per_s_12 on a GPU host).
+    results: holds cpu_poses_per_s_12 (and gpu_poses_per_s_12 on a GPU host);
+      None: residuals only, no throughput ratios.
 
   Returns:
-    mink's figures, ours on the same rows and the throughput ratios.
+    mink's figures, ours on the same rows and (with `results`) the throughput
+    ratios.
   """
   from second_grasp_jax.ik import kinematics, mink_peer
   k = len(np.asarray(ours["residual"])) if mink_rows is None else mink_rows
@@ -271,18 +274,20 @@ def mink_compare(ours: dict, P, results: dict, mink_rows: int | None = None) -> 
                   "version": "mink 1.3.0", "cpu": _cpu_model()},
          "ours_le_mink_fraction": ours_le,
          "ours_residual_mm": float(1000 * ours_res.mean()),
-         "ours_residual_mm_median": float(1000 * np.median(ours_res)),
-         # poses/s ratio = our poses/s x mink's seconds per pose
-         "cpu_speedup_vs_mink": results["cpu_poses_per_s_12"] * mdt}
-  gpu = results.get("gpu_poses_per_s_12")
-  out["gpu_speedup_vs_mink"] = gpu * mdt if gpu else None
-  print(f"mink (damping {best}): {mdt * 1e3:.1f} ms/pose, residual {1000 * mres.mean():.3f} mm "
-        f"(median {1000 * np.median(mres):.3f}); ours on the same rows "
-        f"{out['ours_residual_mm']:.3f} mm (median "
-        f"{out['ours_residual_mm_median']:.3f}), ours <= mink + 1 um on "
-        f"{100 * ours_le:.0f} % of rows; throughput ratio CPU "
-        f"{out['cpu_speedup_vs_mink']:.0f}x"
-        + (f", GPU {out['gpu_speedup_vs_mink']:.0f}x" if gpu else ""), flush=True)
+         "ours_residual_mm_median": float(1000 * np.median(ours_res))}
+  line = (f"mink (damping {best}): {mdt * 1e3:.1f} ms/pose, residual "
+          f"{1000 * mres.mean():.3f} mm (median {1000 * np.median(mres):.3f}); "
+          f"ours on the same rows {out['ours_residual_mm']:.3f} mm (median "
+          f"{out['ours_residual_mm_median']:.3f}), ours <= mink + 1 um on "
+          f"{100 * ours_le:.0f} % of rows")
+  if results is not None:
+    # poses/s ratio = our poses/s x mink's seconds per pose
+    out["cpu_speedup_vs_mink"] = results["cpu_poses_per_s_12"] * mdt
+    gpu = results.get("gpu_poses_per_s_12")
+    out["gpu_speedup_vs_mink"] = gpu * mdt if gpu else None
+    line += (f"; throughput ratio CPU {out['cpu_speedup_vs_mink']:.0f}x"
+             + (f", GPU {out['gpu_speedup_vs_mink']:.0f}x" if gpu else ""))
+  print(line, flush=True)
   return out
 
 
@@ -303,7 +308,7 @@ def second_object_set(n: int, seed: int) -> dict:
   P, N, V = maps["points"], maps["normals"], maps["valid"]
   fn = solver.batched_solver(kinematics.load_kinematics("shadow"),
                              solver.SolverParams(iterations=12))
-  out = mink_compare(fn(P, N, V), P, {"cpu_poses_per_s_12": 0.0})
+  out = mink_compare(fn(P, N, V), P, None)
   return {"objects": len(meshes), "object_source": source, "seed": seed,
           "mink": out["mink"], "ours_residual_mm": out["ours_residual_mm"],
           "ours_residual_mm_median": out["ours_residual_mm_median"],

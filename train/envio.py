@@ -95,13 +95,12 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   `eval.categories` (default: all) keeps only those categories' rows.
   """
   ev = cfg.eval
-  size = float(getattr(ev, "object_scale", 1.0))
-  mass = float(getattr(ev, "mass_scale", 1.0))
+  size, mass = float(ev.object_scale), float(ev.mass_scale)
   env = _load_full(cfg, dirs, {"randomize.mass_scale": (mass, mass),
                                "randomize.object_scales": (size,)})
   objects_dir = pathlib.Path(dirs["objects"])
   splits = object_splits(objects_dir)
-  keep = tuple(getattr(ev, "categories", ()) or ())
+  keep = tuple(ev.categories)
   if keep:
     from second_grasp_jax import objects  # pylint: disable=g-import-not-at-top
     cats = [o.category for o in objects.load_manifest(objects_dir).objects]

@@ -52,7 +52,6 @@ KEYS = {
     "object_index": ("object_index",),
     "intent_index": ("intent_index",),
 }
-DEFAULT_LIFT_THRESHOLD = 0.05  # m; train.config's eval.lift_threshold
 PER_STEP = ("goal_dist", "sad", "joint_pos", "touched", "success", "success_latched",
             "object_height")
 AT_RESET = ("row", "object_index", "intent_index")
@@ -141,9 +140,7 @@ def episode_records(raw: Mapping[str, np.ndarray], cfg) -> dict[str, np.ndarray]
   if "goal_dist" in raw and "object_height" in raw:
     rec["outcome"] = metrics_lib.outcomes(
         raw["goal_dist"], raw["object_height"], alive, cfg.eval.success_radius,
-        cfg.eval.success_steps,
-        # configs saved before the key existed evaluate with its default
-        getattr(cfg.eval, "lift_threshold", DEFAULT_LIFT_THRESHOLD))
+        cfg.eval.success_steps, cfg.eval.lift_threshold)
   return rec
 
 

@@ -63,6 +63,10 @@ def default_config() -> config_lib.ConfigDict:
       # the hand points below the table from 4.1 % to 0.65 % at the same
       # residual (docs/benchmarks/ik.md). -1 = the paper's unconstrained h0.
       "min_approach_z": 0.3,
+      # Two-phase schedule, off: see solver.SolverParams.finish_iterations.
+      "finish_iterations": 0,
+      "finish_damping": 0.05,
+      "finish_wrist_weight": 0.5,
       "batch_size": 1024,
   })
 

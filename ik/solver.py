@@ -80,6 +80,16 @@ class SolverParams:
   # Lower bound on the approach normal's z (assign.limit_approach): -1 = any
   # direction (the paper); 0 = never from below the object (a table is there).
   min_approach_z: float = -1.0
+  # Two-phase schedule (used only with the surface terms on): the last
+  # `finish_iterations` of `iterations` drop the keep-out / contact rows and take
+  # the paper's fingertip-only step with the LM schedule at (finish_damping,
+  # finish_wrist_weight). The surface phase closes palm and phalanges onto the
+  # object; the finish pulls the fingertips back onto their regions (bench,
+  # Shadow, 100 objects, 8 + 4: Cov.@5mm 16.4 % at 0.50 mm residual, against
+  # 15.4 % at 4.4 mm for 12 surface steps; docs/benchmarks/ik.md).
+  finish_iterations: int = 0
+  finish_damping: float = 0.05
+  finish_wrist_weight: float = 0.5
 
 
 def nearest_targets(tips: jax.Array, points: jax.Array,
@@ -284,8 +294,17 @@ def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
     (iterations + 1,) (entry i: at the pose step i starts from, i.e. the last
     kept one with adaptive damping, so non-increasing; last: final), targets
     (F, 3) (nearest targets at the final h).
+
+  Raises:
+    ValueError: when `params.finish_iterations` exceeds `params.iterations`.
   """
-  if params.contact_weight > 0 or params.keepout_weight > 0:
+  surface_terms = params.contact_weight > 0 or params.keepout_weight > 0
+  if params.finish_iterations > params.iterations or params.finish_iterations < 0:
+    raise ValueError(f"finish_iterations {params.finish_iterations} must lie in "
+                     f"[0, iterations {params.iterations}]")
+  if surface_terms and params.finish_iterations > 0:
+    return _solve_two_phase(kin, h0, points, normals, valid, masks, params, sdf)
+  if surface_terms:
     # The optional surface terms were tuned with the plain clipped step; the LM
     # schedule judges steps by the total cost and rejects the ones that trade
     # fingertip error for contact, which cut their coverage (bench: Shadow
@@ -327,6 +346,24 @@ def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
                                             length=params.iterations)
   return {"h": h, "residual": res,
           "residual_history": jnp.concatenate([hist, res[None]]), "targets": y}
+
+
+def _solve_two_phase(kin, h0, points, normals, valid, masks, params, sdf):
+  """`iterations - finish_iterations` surface steps, then fingertip-only LM steps."""
+  n_finish = params.finish_iterations
+  surface = dataclasses.replace(params, iterations=params.iterations - n_finish,
+                                finish_iterations=0)
+  finish = dataclasses.replace(params, iterations=n_finish, finish_iterations=0,
+                               contact_weight=0.0, keepout_weight=0.0,
+                               damping=params.finish_damping,
+                               wrist_weight=params.finish_wrist_weight)
+  first = solve(kin, h0, points, normals, valid, masks, surface, sdf)
+  out = solve(kin, first["h"], points, normals, valid, masks, finish)
+  # one history over all iterations: the surface phase's final entry is the
+  # finish phase's first
+  out["residual_history"] = jnp.concatenate([first["residual_history"][:-1],
+                                             out["residual_history"]])
+  return out
 
 
 def solve_map(kin: kin_lib.HandKinematics, points: jax.Array, normals: jax.Array,

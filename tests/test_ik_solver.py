@@ -326,3 +326,35 @@ def test_pipeline_config_keeps_the_solver_defaults():
   cfg = pipeline.default_config().to_dict()
   assert set(cfg) - set(defaults) == {"batch_size"}
   assert {k for k in defaults if cfg[k] != defaults[k]} == {"min_approach_z"}
+
+
+def test_finish_iterations_run_the_fingertip_objective_after_the_surface_terms():
+  # A sphere's upper half as the contact map; the surface phase pulls palm and
+  # phalanges onto it, the finish phase is the paper's fingertip-only LM step.
+  kin = kinematics.load_kinematics("allegro", n_contact=16)
+  rng = np.random.default_rng(11)
+  n = rng.normal(size=(64, 3))
+  n[:, 2] = np.abs(n[:, 2])
+  n /= np.linalg.norm(n, axis=1, keepdims=True)
+  normals = jnp.asarray(n, jnp.float32)
+  points = 0.04 * normals
+  valid = jnp.ones(64, bool)
+  surface = dict(contact_weight=0.5, contact_points=16, keepout_weight=1.0,
+                 damping=0.02, wrist_weight=1.0)
+  two_phase = solver.SolverParams(iterations=12, finish_iterations=4, **surface)
+  out = jax.jit(lambda p, q, v: solver.solve_map(kin, p, q, v, two_phase))(
+      points, normals, valid)
+  first = jax.jit(lambda p, q, v: solver.solve_map(
+      kin, p, q, v, solver.SolverParams(iterations=8, **surface)))(points, normals, valid)
+  finish = solver.SolverParams(iterations=4)  # fingertips only, LM, 0.05 / 0.5
+  second = jax.jit(lambda h: solver.solve(kin, h, points, normals, valid,
+                                          first["masks"], finish))(first["h"])
+  np.testing.assert_allclose(out["h"], second["h"], atol=1e-6)
+  hist = np.asarray(out["residual_history"])
+  assert hist.shape == (13,)
+  np.testing.assert_allclose(hist[:9], first["residual_history"], atol=1e-7)
+  assert np.all(np.diff(hist[8:]) <= 1e-6), hist   # LM keeps only improvements
+  assert float(out["residual"]) <= float(first["residual"])
+  with pytest.raises(ValueError, match="finish_iterations"):
+    solver.solve_map(kin, points, normals, valid,
+                     solver.SolverParams(iterations=4, finish_iterations=5, **surface))

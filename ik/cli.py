@@ -7,6 +7,7 @@ Only argparse is imported here; the solver is imported inside the command so
 from __future__ import annotations
 
 import argparse
+import pathlib
 
 
 def _ik(args: argparse.Namespace) -> int:
@@ -15,7 +16,11 @@ def _ik(args: argparse.Namespace) -> int:
   from second_grasp_jax.ik import pipeline
   try:
     cfg = config_lib.apply_overrides(pipeline.default_config(), args.overrides)
-    out = pipeline.run_ik(args.maps, args.hand, args.out, cfg)
+    objects_dir = args.objects_dir
+    if objects_dir is None:
+      guess = pathlib.Path(args.maps).parent / "objects"
+      objects_dir = guess if guess.exists() else None
+    out = pipeline.run_ik(args.maps, args.hand, args.out, cfg, objects_dir)
   except ValueError as e:
     print(f"error: {e}")
     return 2
@@ -40,6 +45,9 @@ def register(subparsers) -> None:
   p.add_argument("--hand", default="shadow", help="shadow | allegro | leap")
   p.add_argument("--out", default=None,
                  help="output folder (default: <maps>/../ik/<hand>)")
+  p.add_argument("--objects-dir", default=None,
+                 help="objects folder the maps refer to (read only with --set "
+                 "object_sdf=true; default: <maps>/../objects when it exists)")
   p.add_argument("--set", dest="overrides", action="append", default=[],
                  metavar="KEY=VALUE",
                  help="config override (repeatable), e.g. --set iterations=50 "

@@ -17,6 +17,13 @@
   manifest.json: hand, joint/finger names, config, input sha256, fingerprint,
     counts per status, rows that used a fallback (with object id), timings.
 
+With `object_sdf` on, the keep-out / contact rows are judged against each
+object's signed-distance grid (`metrics.sdf_grid`, `sdf_resolution` cells along
+the longest side) instead of the contact map's tangent planes; that needs the
+objects folder the maps refer to (`objects_dir`, rows matched by the maps'
+`object_index`). A mesh that cannot be loaded or gridded gets a grid that is
+"far outside" everywhere (no surface rows for its maps, a warning naming it).
+
 Rows are solved in chunks of `batch_size` (one jit compile, padded last chunk);
 each finished chunk is saved under `chunks/`, so an interrupted run resumes.
 A finished output whose fingerprint matches is left as is.
@@ -68,12 +75,21 @@ def default_config() -> config_lib.ConfigDict:
       "finish_damping": 0.05,
       "finish_wrist_weight": 0.5,
       "batch_size": 1024,
+      # Object SDF grids for the surface rows (module docstring); off. With
+      # contact_weight 0.5, contact_points 64, keepout_weight 1, damping 0.02,
+      # wrist_weight 1, finish_iterations 4 this is the bench's 12+sdf+finish.
+      "object_sdf": False,
+      "sdf_resolution": 24,
   })
+
+
+# Config keys of this stage that are not solver settings.
+_NOT_SOLVER = ("batch_size", "object_sdf", "sdf_resolution")
 
 
 def solver_params(cfg: config_lib.ConfigDict):
   from second_grasp_jax.ik import solver
-  d = {k: v for k, v in cfg.to_dict().items() if k != "batch_size"}
+  d = {k: v for k, v in cfg.to_dict().items() if k not in _NOT_SOLVER}
   return solver.SolverParams(**d)
 
 
@@ -85,10 +101,58 @@ def _row_names(manifest: dict | None, m: int) -> list[str]:
   return [f"row{i}" for i in range(m)]
 
 
+def object_sdf_grids(objects_dir, object_index: np.ndarray, resolution: int = 24,
+                     show_progress: bool = True) -> tuple[np.ndarray, ...]:
+  """Per-row object SDF grids for `solve_arrays(..., sdf=...)`.
+
+  Args:
+    objects_dir: the objects folder (manifest.json) the maps' rows refer to.
+    object_index: (M,) manifest index of each row's object.
+    resolution: grid cells along each side.
+
+  Returns:
+    grid (M, G, G, G) float32 (positive outside), origin (M, 3), spacing (M,).
+    An object whose mesh fails to load or grid gets a constant 1 m grid (no
+    surface rows) and a warning naming it.
+
+  Raises:
+    ValueError: naming `objects_dir` when it has no readable manifest or an
+      index is out of its range.
+  """
+  from second_grasp_jax import objects
+  from second_grasp_jax.ik import metrics
+  records = objects.load_manifest(objects_dir).objects
+  index = np.asarray(object_index, np.int64)
+  if index.size and (index.min() < 0 or index.max() >= len(records)):
+    raise ValueError(f"{objects_dir}: contact-map object_index spans "
+                     f"[{index.min()}, {index.max()}] but the manifest lists "
+                     f"{len(records)} objects")
+  per_object = {}
+  distinct = sorted(set(index.tolist()))
+  it = progress(distinct, desc="object sdf", unit="obj") if show_progress else distinct
+  for i in it:
+    try:
+      g = metrics.sdf_grid(records[i].load_mesh(), resolution=resolution)
+    except Exception as e:  # one broken mesh must not stop the stage
+      warn(f"ik: object {records[i].id} ({objects_dir}): no SDF grid "
+           f"({type(e).__name__}: {e}); its maps get no surface rows")
+      g = {"grid": np.ones((resolution,) * 3, np.float32),
+           "origin": np.zeros(3, np.float32), "spacing": np.float32(1.0)}
+    per_object[i] = g
+  grid = np.stack([per_object[i]["grid"] for i in index.tolist()]) if index.size \
+      else np.zeros((0,) + (resolution,) * 3, np.float32)
+  origin = np.stack([per_object[i]["origin"] for i in index.tolist()]) \
+      if index.size else np.zeros((0, 3), np.float32)
+  spacing = np.asarray([per_object[i]["spacing"] for i in index.tolist()],
+                       np.float32)
+  return grid.astype(np.float32), origin.astype(np.float32), spacing
+
+
 def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
                  valid: np.ndarray, cfg: config_lib.ConfigDict | None = None,
                  chunk_dir: pathlib.Path | None = None, fingerprint: str = "",
-                 show_progress: bool = True) -> dict[str, np.ndarray]:
+                 show_progress: bool = True,
+                 sdf: tuple[np.ndarray, ...] | None = None) -> dict[str, np.ndarray]:
   """Solves every row of (M, N) contact-map arrays; returns the output arrays.
 
   Args:
@@ -98,12 +162,15 @@ def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
     chunk_dir: where finished chunks are kept for resuming (None: no caching).
     fingerprint: tags the chunk files (a stale chunk is never reused).
     show_progress: progress bar on stderr.
+    sdf: per-row object SDF grids (`object_sdf_grids`) for the surface rows;
+      None: the contact map's tangent planes.
   """
   from second_grasp_jax.ik import kinematics, solver
   cfg = cfg or default_config()
   params = solver_params(cfg)
   kin = kinematics.load_kinematics(hand, n_contact=params.contact_points)
-  fn = solver.batched_solver(kin, params)
+  fn = solver.batched_solver(kin, params) if sdf is None \
+      else solver.batched_solver_sdf(kin, params)
   m = points.shape[0]
   bs = max(1, min(int(cfg.batch_size), m))
   parts = []
@@ -120,8 +187,9 @@ def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
     def take(a):
       a = a[s:e]
       return np.concatenate([a, np.zeros((pad,) + a.shape[1:], a.dtype)]) if pad else a
+    grids = () if sdf is None else tuple(take(a) for a in sdf)
     out = fn(take(points).astype(np.float32), take(normals).astype(np.float32),
-             take(valid).astype(bool))
+             take(valid).astype(bool), *grids)
     tips = jax_points(kin, out["h"])
     part = {k: np.asarray(v)[:e - s] for k, v in out.items()
             if k in ("h", "h0", "residual", "targets", "status")}
@@ -156,11 +224,16 @@ _TIP_FNS: dict = {}
 
 
 def run_ik(maps_dir, hand: str, out_dir=None,
-           cfg: config_lib.ConfigDict | None = None) -> pathlib.Path:
+           cfg: config_lib.ConfigDict | None = None,
+           objects_dir=None) -> pathlib.Path:
   """Writes pseudo_poses.npz + manifest.json for one hand (module docstring).
 
+  `objects_dir` (the objects the maps refer to) is read only with
+  `cfg.object_sdf` on.
+
   Raises:
-    ValueError: naming the file or array when the contact maps are malformed.
+    ValueError: naming the file or array when the contact maps are malformed,
+      or when `object_sdf` is on without a usable `objects_dir`.
   """
   from second_grasp_jax import hands
   from second_grasp_jax.ik import assign
@@ -184,7 +257,17 @@ def run_ik(maps_dir, hand: str, out_dir=None,
   if (maps_dir / "manifest.json").exists():
     manifest_in = io.read_json(maps_dir / "manifest.json")
   in_sha = io.file_sha256(maps_path)
-  fp = io.tree_fingerprint(in_sha, spec.name, spec.mjcf, cfg.to_dict(), "ik-v1")
+  objects_sha = ""
+  if cfg.object_sdf:
+    if objects_dir is None or not (pathlib.Path(objects_dir) / "manifest.json").exists():
+      raise ValueError(f"ik: object_sdf needs the objects folder the maps in "
+                       f"{maps_dir} refer to (objects_dir={objects_dir!r} has no "
+                       "manifest.json)")
+    if "object_index" not in maps:
+      raise ValueError(f"{maps_path}: object_sdf needs the array 'object_index'")
+    objects_sha = io.file_sha256(pathlib.Path(objects_dir) / "manifest.json")
+  fp = io.tree_fingerprint(in_sha, spec.name, spec.mjcf, cfg.to_dict(), "ik-v1",
+                           *([objects_sha] if objects_sha else []))
   out_path = out_dir / OUT_FILE
   man_path = out_dir / "manifest.json"
   if out_path.exists() and man_path.exists():
@@ -194,8 +277,10 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     except (OSError, ValueError):
       pass
   t0 = time.time()
+  sdf = object_sdf_grids(objects_dir, maps["object_index"], cfg.sdf_resolution) \
+      if cfg.object_sdf else None
   arrays = solve_arrays(spec.name, points, normals, valid, cfg,
-                        chunk_dir=out_dir / "chunks", fingerprint=fp)
+                        chunk_dir=out_dir / "chunks", fingerprint=fp, sdf=sdf)
   elapsed = time.time() - t0
   names = _row_names(manifest_in, points.shape[0])
   fallback = []

@@ -24,6 +24,8 @@ def locked(d: Mapping[str, Any]) -> ConfigDict:
 
 
 def _parse_value(text: str) -> Any:
+  if text.lower() in ("true", "false"):  # the spelling of YAML, JSON and shells
+    return text.lower() == "true"
   try:
     return ast.literal_eval(text)
   except (ValueError, SyntaxError):

@@ -320,11 +320,12 @@ def test_a_bottom_region_is_not_approached_from_below():
 
 def test_pipeline_config_keeps_the_solver_defaults():
   """ik.pipeline's config lists the solver's settings by value (so building a
-  config imports no solver); it may differ only where it says so (min_approach_z, batch_size)."""
+  config imports no solver); it may differ only where it says so (min_approach_z;
+  batch_size and the object-SDF keys are the stage's own)."""
   import dataclasses
   defaults = {f.name: f.default for f in dataclasses.fields(solver.SolverParams)}
   cfg = pipeline.default_config().to_dict()
-  assert set(cfg) - set(defaults) == {"batch_size"}
+  assert set(cfg) - set(defaults) == set(pipeline._NOT_SOLVER)
   assert {k for k in defaults if cfg[k] != defaults[k]} == {"min_approach_z"}
 
 
@@ -358,3 +359,53 @@ def test_finish_iterations_run_the_fingertip_objective_after_the_surface_terms()
   with pytest.raises(ValueError, match="finish_iterations"):
     solver.solve_map(kin, points, normals, valid,
                      solver.SolverParams(iterations=4, finish_iterations=5, **surface))
+
+
+def test_pipeline_object_sdf_uses_each_rows_own_object(tmp_path, capsys):
+  """`object_sdf`: rows get their own object's grid (object_index), the poses equal
+  batched_solver_sdf on those grids, and a broken mesh only loses its rows'
+  surface terms (a warning names it)."""
+  import trimesh
+  from second_grasp_jax.ik import metrics
+  from second_grasp_jax.objects import dataset
+  objects_dir = tmp_path / "objects"
+  dataset.make_dataset(objects_dir, 1, seed=3, categories=["mug", "bottle"],
+                       config_overrides={"collision.method": "parts"})
+  recs = dataset.load_manifest(objects_dir).objects
+  meshes = [r.load_mesh() for r in recs]
+  rng = np.random.default_rng(0)
+  object_index = np.array([1, 0, 1], np.int32)   # rows out of object order
+  pts, nrm = [], []
+  for i in object_index:
+    p, f = trimesh.sample.sample_surface(meshes[i], 32, seed=int(rng.integers(99)))
+    pts.append(p)
+    nrm.append(meshes[i].face_normals[f])
+  maps_dir = tmp_path / "contact"
+  io.write_npz(maps_dir / "contact_maps.npz", points=np.float32(pts),
+               normals=np.float32(nrm), valid=np.ones((3, 32), bool),
+               object_index=object_index, intent_index=np.zeros(3, np.int32))
+  cfg = pipeline.default_config()
+  cfg.update(iterations=6, finish_iterations=2, contact_weight=0.5,
+             contact_points=16, keepout_weight=1.0, damping=0.02, wrist_weight=1.0,
+             object_sdf=True, sdf_resolution=12, batch_size=3)
+  with pytest.raises(ValueError, match="object_sdf needs the objects folder"):
+    pipeline.run_ik(maps_dir, "allegro", cfg=cfg)
+  out = pipeline.run_ik(maps_dir, "allegro", cfg=cfg, objects_dir=objects_dir)
+  h = io.read_npz(out)["h"]
+
+  grids = [metrics.sdf_grid(m, resolution=12) for m in meshes]
+  args = tuple(np.stack([grids[i][k] for i in object_index])
+               for k in ("grid", "origin", "spacing"))
+  kin = kinematics.load_kinematics("allegro", n_contact=16)
+  ref = solver.batched_solver_sdf(kin, pipeline.solver_params(cfg))(
+      np.float32(pts), np.float32(nrm), np.ones((3, 32), bool), *args)
+  np.testing.assert_allclose(h, np.asarray(ref["h"]), atol=1e-5)
+
+  recs[1].path("mesh").write_text("not a mesh")   # the bottle
+  grid, _, _ = pipeline.object_sdf_grids(objects_dir, object_index, 12,
+                                         show_progress=False)
+  assert f"object {recs[1].id}" in capsys.readouterr().err
+  assert np.all(grid[[0, 2]] == 1.0)              # far outside: no surface rows
+  np.testing.assert_allclose(grid[1], grids[0]["grid"])
+  with pytest.raises(ValueError, match="object_index spans"):
+    pipeline.object_sdf_grids(objects_dir, np.array([0, 5]), 12)

@@ -34,6 +34,8 @@ def test_overrides_apply_and_reject_unknown_keys():
     cfglib.apply_overrides(base, ["ppo.num_env=3"])
   with pytest.raises(ValueError, match="key=value"):
     cfglib.apply_overrides(base, ["ppo.num_envs"])
+  assert cfglib.parse_overrides(["a=true", "b=False", "c=TRUE", "d=truthy"]) == {
+      "a": True, "b": False, "c": True, "d": "truthy"}
 
 
 def test_atomic_write_leaves_no_partial_file(tmp_path):

@@ -46,7 +46,10 @@ def _compile_cache() -> None:
 
 def _load_cfg(args):
   from second_grasp_jax.train import config
-  return config.load(args.config, args.overrides)
+  try:
+    return config.load(args.config, args.overrides)
+  except ValueError as e:  # a bad --config / --set: the message names it
+    raise SystemExit(f"error: {e}") from None
 
 
 def _pipeline(args: argparse.Namespace) -> int:

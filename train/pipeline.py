@@ -221,7 +221,7 @@ def _ik(ctx: Context) -> None:
   from second_grasp_jax.ik import pipeline as ik_pipeline
   cfg = cfglib.apply_overrides(ik_pipeline.default_config(), _flat(ctx.cfg.ik))
   ik_pipeline.run_ik(ctx.dirs["contact"], ctx.cfg.hand, out_dir=ctx.dirs["ik"],
-                     cfg=cfg)
+                     cfg=cfg, objects_dir=ctx.dirs["objects"])
 
 
 def _train(ctx: Context) -> None:

@@ -197,9 +197,8 @@ def run(n_objects: int = 100, quick: bool = False, seed: int = 0,
       **SURFACE_TERM_STEP)
   # Two phases in the same 12 iterations: 8 surface steps with a heavier contact
   # term (0.5, 64 samples), then 4 fingertip-only LM steps (SolverParams.
-  # finish_iterations): the best of a sweep of weights, sample counts and
-  # splits on the first 30 of these objects (the single-phase grid reached
-  # 15 % Cov.@5mm only above 4 mm residual).
+  # finish_iterations): the best of a one-off sweep (not kept) of weights,
+  # sample counts and splits on the first 30 of these objects.
   variants["12+sdf+finish"] = solver.SolverParams(
       iterations=12, contact_weight=0.5, contact_points=64, keepout_weight=1.0,
       finish_iterations=4, **SURFACE_TERM_STEP)

@@ -127,25 +127,20 @@ def object_sdf_grids(objects_dir, object_index: np.ndarray, resolution: int = 24
     raise ValueError(f"{objects_dir}: contact-map object_index spans "
                      f"[{index.min()}, {index.max()}] but the manifest lists "
                      f"{len(records)} objects")
-  per_object = {}
-  distinct = sorted(set(index.tolist()))
+  distinct, row_object = np.unique(index, return_inverse=True)
+  grids = []
   it = progress(distinct, desc="object sdf", unit="obj") if show_progress else distinct
   for i in it:
     try:
-      g = metrics.sdf_grid(records[i].load_mesh(), resolution=resolution)
+      grids.append(metrics.sdf_grid(records[i].load_mesh(), resolution=resolution))
     except Exception as e:  # one broken mesh must not stop the stage
       warn(f"ik: object {records[i].id} ({objects_dir}): no SDF grid "
            f"({type(e).__name__}: {e}); its maps get no surface rows")
-      g = {"grid": np.ones((resolution,) * 3, np.float32),
-           "origin": np.zeros(3, np.float32), "spacing": np.float32(1.0)}
-    per_object[i] = g
-  grid = np.stack([per_object[i]["grid"] for i in index.tolist()]) if index.size \
-      else np.zeros((0,) + (resolution,) * 3, np.float32)
-  origin = np.stack([per_object[i]["origin"] for i in index.tolist()]) \
-      if index.size else np.zeros((0, 3), np.float32)
-  spacing = np.asarray([per_object[i]["spacing"] for i in index.tolist()],
-                       np.float32)
-  return grid.astype(np.float32), origin.astype(np.float32), spacing
+      grids.append({"grid": np.ones((resolution,) * 3, np.float32),
+                    "origin": np.zeros(3, np.float32), "spacing": np.float32(1.0)})
+  # one grid per distinct object, gathered to rows
+  return tuple(np.stack([g[k] for g in grids]).astype(np.float32)[row_object]
+               for k in ("grid", "origin", "spacing"))
 
 
 def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,

@@ -147,7 +147,7 @@ def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
                  valid: np.ndarray, cfg: config_lib.ConfigDict | None = None,
                  chunk_dir: pathlib.Path | None = None, fingerprint: str = "",
                  show_progress: bool = True,
-                 sdf: tuple[np.ndarray, ...] | None = None) -> dict[str, np.ndarray]:
+                 sdf=None) -> dict[str, np.ndarray]:
   """Solves every row of (M, N) contact-map arrays; returns the output arrays.
 
   Args:
@@ -157,7 +157,9 @@ def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
     chunk_dir: where finished chunks are kept for resuming (None: no caching).
     fingerprint: tags the chunk files (a stale chunk is never reused).
     show_progress: progress bar on stderr.
-    sdf: per-row object SDF grids (`object_sdf_grids`) for the surface rows;
+    sdf: per-row object SDF grids (`object_sdf_grids`) for the surface rows,
+      or a zero-argument function returning them, called at the first chunk
+      that is not cached (a resumed run with every chunk done builds none);
       None: the contact map's tangent planes.
   """
   from second_grasp_jax.ik import kinematics, solver
@@ -182,6 +184,8 @@ def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
     def take(a):
       a = a[s:e]
       return np.concatenate([a, np.zeros((pad,) + a.shape[1:], a.dtype)]) if pad else a
+    if callable(sdf):
+      sdf = sdf()
     grids = () if sdf is None else tuple(take(a) for a in sdf)
     out = fn(take(points).astype(np.float32), take(normals).astype(np.float32),
              take(valid).astype(bool), *grids)
@@ -272,8 +276,8 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     except (OSError, ValueError):
       pass
   t0 = time.time()
-  sdf = object_sdf_grids(objects_dir, maps["object_index"], cfg.sdf_resolution) \
-      if cfg.object_sdf else None
+  sdf = (lambda: object_sdf_grids(objects_dir, maps["object_index"],
+                                  cfg.sdf_resolution)) if cfg.object_sdf else None
   arrays = solve_arrays(spec.name, points, normals, valid, cfg,
                         chunk_dir=out_dir / "chunks", fingerprint=fp, sdf=sdf)
   elapsed = time.time() - t0

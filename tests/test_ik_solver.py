@@ -363,8 +363,8 @@ def test_finish_iterations_run_the_fingertip_objective_after_the_surface_terms()
 
 def test_pipeline_object_sdf_uses_each_rows_own_object(tmp_path, capsys):
   """`object_sdf`: rows get their own object's grid (object_index), the poses equal
-  batched_solver_sdf on those grids, and a broken mesh only loses its rows'
-  surface terms (a warning names it)."""
+  batched_solver_sdf on those grids, a broken mesh only loses its rows'
+  surface terms (a warning names it), and a fully cached run builds no grid."""
   import trimesh
   from second_grasp_jax.ik import metrics
   from second_grasp_jax.objects import dataset
@@ -409,3 +409,19 @@ def test_pipeline_object_sdf_uses_each_rows_own_object(tmp_path, capsys):
   np.testing.assert_allclose(grid[1], grids[0]["grid"])
   with pytest.raises(ValueError, match="object_index spans"):
     pipeline.object_sdf_grids(objects_dir, np.array([0, 5]), 12)
+
+  # a resumed run whose chunks are all cached builds no SDF grid
+  nq = h.shape[1]
+  io.write_npz(tmp_path / "chunks" / "chunk_00000000_t.npz", h=h, h0=h,
+               residual=np.zeros(3, np.float32),
+               targets=np.zeros((3, 4, 3), np.float32),
+               status=np.zeros(3, np.int8),
+               fingertips=np.zeros((3, 4, 3), np.float32))
+  def no_grids():
+    raise AssertionError("SDF grids built although every chunk is cached")
+  again = pipeline.solve_arrays("allegro", np.float32(pts), np.float32(nrm),
+                                np.ones((3, 32), bool), cfg,
+                                chunk_dir=tmp_path / "chunks", fingerprint="t",
+                                show_progress=False, sdf=no_grids)
+  np.testing.assert_array_equal(again["h"], h)
+  assert again["theta"].shape == (3, nq - 6)

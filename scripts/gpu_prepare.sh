@@ -16,7 +16,8 @@ if [ ! -d .whl ]; then
     --platform manylinux2014_x86_64 -d .whl \
     mujoco==3.17.0 mujoco-mjx==3.17.0 brax==0.14.2 mujoco-warp==4.0.0 playground==0.2.0 \
     ml-collections tensorboardX jaxopt flask flask-cors glfw pyopengl trimesh rtree \
-    imageio etils orbax-checkpoint tqdm lxml mediapy warp-lang==1.19.0 coacd embreex
+    imageio etils orbax-checkpoint tqdm lxml mediapy manifold3d==3.5.4 \
+    warp-lang==1.19.0 coacd embreex
   # what training does not need goes to .wc0 (the peer bench) and with the chunks
   mv .whl/playground-* .whl/lxml-* .whl/glfw-* .whl/flask* .whl/mediapy-* .whl/imageio-* .wc0/
   mv .whl/coacd-* .wc2/; mv .whl/embreex-* .wc3/

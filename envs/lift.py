@@ -139,7 +139,15 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # times a log-uniform factor in [lo, hi]; (1, 1): the objects as made.
       # object_scales: each loaded (object, intent) row is repeated at each of
       # these uniform scales (object_bank.scaled_inputs); (1,): as made.
-      randomize=dict(mass_scale=(1.0, 1.0), object_scales=(1.0,)),
+      # pseudo_pose_reset: the share of worlds (drawn at reset, kept across
+      # auto-resets) whose hand starts at the pseudo pose's wrist orientation
+      # and xy, fingers open, raised until its lowest geom clears the object
+      # (the object then starts at yaw 0). The paper
+      # speaks of an IK-derived "initial hand pose"; with the default start the
+      # guidance terms are near zero (docs/benchmarks/train.md). Training only:
+      # evaluation starts every world at the default pose.
+      randomize=dict(mass_scale=(1.0, 1.0), object_scales=(1.0,),
+                     pseudo_pose_reset=0.0),
       success=dict(radius=0.05, hold_steps=20),
       bounds=dict(table_margin=0.0, z_min=0.5, z_max=2.0, hand_radius=1.2,
                   max_speed=50.0),
@@ -198,6 +206,8 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
   ms = tuple(cfg.randomize.mass_scale)
   if len(ms) != 2 or not 0 < ms[0] <= ms[1]:
     bad("randomize.mass_scale", "needs (lo, hi) with 0 < lo <= hi")
+  if not 0.0 <= cfg.randomize.pseudo_pose_reset <= 1.0:
+    bad("randomize.pseudo_pose_reset", "must be a share in [0, 1]")
   scales = tuple(cfg.randomize.object_scales)
   if not scales or not all(isinstance(v, (int, float)) and 0.2 <= v <= 5
                            for v in scales):
@@ -295,6 +305,10 @@ class LiftEnv:
       self.row_names = [f"row{k}" for k in range(bank.size)]
     self._setup_init_pose()
     self._warn_hand_starts_inside()
+    self._pseudo_low = None
+    if config.randomize.pseudo_pose_reset > 0:
+      self._pseudo_low = self._pseudo_pose_low()
+      self._warn_pseudo_starts_inside()
 
   # --------------------------------------------------------------------------
   # Properties (Playground names).
@@ -471,6 +485,55 @@ class LiftEnv:
     row = jax.random.randint(key, (), 0, self._bank.size)
     return self.reset_with_object(rng, row)
 
+  def _pseudo_pose_low(self) -> jax.Array:
+    """(R,) per bank row: the lowest hand point (geom centre minus bounding
+    radius) relative to the wrist z slide, with the wrist at the row's pseudo
+    pose and the fingers open (MuJoCo C, once; translation-invariant because
+    the wrist slides are world-aligned)."""
+    m, idx = self._mj_model, self._idx
+    d = mujoco.MjData(m)
+    g = np.asarray(idx.hand_geoms)
+    qpos = np.asarray(self._qpos0, np.float64).copy()
+    h = np.asarray(self._bank.pseudo_h, np.float64)
+    low = np.empty(len(h), np.float32)
+    for r, wrist in enumerate(h[:, :6]):
+      qpos[idx.wrist_qpos] = wrist
+      d.qpos[:] = qpos
+      mujoco.mj_kinematics(m, d)
+      low[r] = np.min(d.geom_xpos[g, 2] - m.geom_rbound[g]) - wrist[2]
+    return jnp.asarray(low)
+
+  def _warn_pseudo_starts_inside(self) -> None:
+    """Names the rows whose pseudo-pose start the wrist z limit keeps too low."""
+    rows = jnp.arange(self._bank.size)
+    spawn_z, _ = self._spawn_z_and_hand_lift(rows)
+    h = np.asarray(self._bank.pseudo_h[:, :6])
+    need = np.maximum(
+        h[:, 2] + np.asarray(spawn_z),
+        np.asarray(spawn_z + self._bank.top) + self._config.hand_init.object_clearance
+        - np.asarray(self._pseudo_low))
+    short = need - self._wrist_z_max
+    bad = np.flatnonzero(short > 1e-3)
+    if bad.size:
+      names = ", ".join(self.row_names[k] for k in bad[:5])
+      warn(f"randomize.pseudo_pose_reset: {bad.size} bank rows would start with "
+           f"the hand up to {1000 * short.max():.0f} mm short of clearing the "
+           f"object (wrist_z_max={self._wrist_z_max:g} m): {names}")
+
+  def _pseudo_pose_start(self, row, obj_pos, qpos, ctrl):
+    """qpos/ctrl with the wrist at the row's pseudo pose (object at `obj_pos`,
+    yaw 0), raised until the open hand clears the object's top."""
+    idx = self._idx
+    wrist = self._bank.pseudo_h[row, :6].at[:3].add(obj_pos)
+    clear = (obj_pos[2] + self._bank.top[row]
+             + self._config.hand_init.object_clearance)
+    z = wrist[2] + jnp.maximum(0.0, clear - (wrist[2] + self._pseudo_low[row]))
+    wrist = wrist.at[2].set(jnp.minimum(z, self._wrist_z_max))
+    qpos = qpos.at[idx.wrist_qpos].set(wrist)
+    lo, hi = self._ctrl_lo[idx.wrist_ctrl], self._ctrl_hi[idx.wrist_ctrl]
+    ctrl = ctrl.at[idx.wrist_ctrl].set(jnp.clip(wrist, lo, hi))
+    return qpos, ctrl
+
   def _spawn_z_and_hand_lift(self, row):
     """(spawn z of the object's origin, rise of the hand's start) for bank rows.
 
@@ -511,6 +574,11 @@ class LiftEnv:
                             maxval=cfg.spawn_xy_noise)
     yaw = jax.random.uniform(k_yaw, (), minval=-cfg.spawn_yaw_noise,
                              maxval=cfg.spawn_yaw_noise)
+    pseudo_share = float(cfg.randomize.pseudo_pose_reset)
+    if pseudo_share > 0:  # static: the default graph is unchanged
+      rng, k_pp = jax.random.split(rng)
+      from_pseudo = jax.random.uniform(k_pp) < pseudo_share
+      yaw = jnp.where(from_pseudo, 0.0, yaw)
     spawn_z, lift = self._spawn_z_and_hand_lift(row)
     obj_pos = jnp.stack([xy[0], xy[1], spawn_z])
     obj_quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
@@ -523,6 +591,10 @@ class LiftEnv:
     qpos = qpos.at[idx.wrist_qpos[2]].set(z)
     ctrl = ctrl.at[idx.wrist_ctrl[2]].set(
         jnp.clip(z, self._ctrl_lo[idx.wrist_ctrl[2]], self._ctrl_hi[idx.wrist_ctrl[2]]))
+    if pseudo_share > 0:
+      q_pp, c_pp = self._pseudo_pose_start(row, obj_pos, qpos, ctrl)
+      qpos = jnp.where(from_pseudo, q_pp, qpos)
+      ctrl = jnp.where(from_pseudo, c_pp, ctrl)
     data = self._data0.replace(qpos=qpos, qvel=jnp.zeros_like(self._data0.qvel),
                                ctrl=ctrl)
     # Kinematics is all the observation needs (step runs the full pipeline);

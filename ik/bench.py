@@ -512,6 +512,14 @@ def _write(results: dict, out_json, out_md) -> None:
         + (f" ({host['note']}.)" if host.get("note") else ""),
         "",
     ]
+  elif gpu and host:
+    lines += [
+        f"GPU host ({host['device']}; CPU {host['cpu']}, jax {host['jax']}), "
+        f"`--throughput-only` run: CPU {host['cpu_poses_per_s_12']:.0f} poses/s "
+        "there; mink did not run there."
+        + (f" ({host['note']}.)" if host.get("note") else ""),
+        "",
+    ]
   from second_grasp_jax import io as io_lib
   io_lib.write_text(out_md, "\n".join(lines))
 

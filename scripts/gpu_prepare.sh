@@ -17,10 +17,12 @@ if [ ! -d .whl ]; then
     mujoco==3.17.0 mujoco-mjx==3.17.0 brax==0.14.2 mujoco-warp==4.0.0 playground==0.2.0 \
     ml-collections tensorboardX jaxopt flask flask-cors glfw pyopengl trimesh rtree \
     imageio etils orbax-checkpoint tqdm lxml mediapy manifold3d==3.5.4 \
+    mink==1.3.0 daqp==0.11.0 qpsolvers==4.13.0 \
     warp-lang==1.19.0 coacd embreex
   # what training does not need goes to .wc0 (the peer bench) and with the chunks
   mv .whl/playground-* .whl/lxml-* .whl/glfw-* .whl/flask* .whl/mediapy-* .whl/imageio-* .wc0/
   mv .whl/coacd-* .wc2/; mv .whl/embreex-* .wc3/
+  mv .whl/mink-* .whl/daqp-* .whl/qpsolvers-* .wc1/  # the IK peer (gpu_jobs.sh ik)
   w=$(ls .whl/warp_lang-*.whl)
   ( cd .whl && md5sum "$(basename "$w")" > ../.wc3/warp.md5 )
   split -b 50m "$w" /tmp/warp.part.

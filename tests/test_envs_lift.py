@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from second_grasp_jax import envs
-from second_grasp_jax.envs import lift, object_bank, scene
+from second_grasp_jax.envs import lift, object_bank, rewards, scene
 
 sys.path.insert(0, os.path.dirname(__file__))
 from test_envs_rewards import np_box_sdf, np_task  # noqa: E402  float64 references
@@ -479,3 +479,67 @@ def test_object_scales_repeat_each_row_scaled_about_the_origin(tmp_path, env):
   with pytest.raises(ValueError, match="randomize.object_scales"):
     envs.load("ShadowLift", config_overrides={**SMALL, **dirs,
                                               "randomize.object_scales": ()})
+
+
+def test_pseudo_pose_reset_starts_at_the_pseudo_wrist_clear_of_the_object(env):
+  """randomize.pseudo_pose_reset=1: the wrist starts at the row's pseudo pose
+  orientation and xy (object at yaw 0), fingers open, raised until the open
+  hand's lowest geom clears the object's top; ctrl holds the start; a share
+  of 0.5 mixes both starts."""
+  from second_grasp_jax import config as cfglib
+  nq = len(env.index.hand_qpos)
+  h = np.zeros((env.bank.size, nq), np.float32)
+  h[:, 3] = np.pi                        # palm down (the hands package's rx)
+  h[0, :3], h[0, 5] = (0.02, -0.01, 0.12), 1.0     # down, yawed
+  h[1, :3], h[1, 4] = (-0.03, 0.02, 0.02), 1.2     # tilted towards the side
+  bank = env.bank.replace(pseudo_h=jnp.asarray(h))
+  cfg = cfglib.apply_overrides(env.config, {"randomize.pseudo_pose_reset": 1.0,
+                                            "spawn_xy_noise": 0.02})
+  e = lift.LiftEnv(cfg, bank=bank)
+  rows = jnp.arange(2)
+  s = jax.jit(jax.vmap(e.reset_with_object))(jax.random.split(jax.random.PRNGKey(1), 2), rows)
+  idx = env.index
+  obj = np.asarray(s.data.qpos)[:, idx.object_qpos:idx.object_qpos + 7]
+  np.testing.assert_allclose(obj[:, 3:], [[1, 0, 0, 0]] * 2, atol=1e-6)  # yaw 0
+  wrist = np.asarray(s.data.qpos)[:, idx.wrist_qpos]
+  np.testing.assert_allclose(wrist[:, :2], h[:2, :2] + obj[:, :2], atol=1e-6)
+  np.testing.assert_allclose(wrist[:, 3:], h[:2, 3:6], atol=1e-6)
+  assert np.all(wrist[:, 2] >= h[:2, 2] + obj[:, 2] - 1e-6)
+  for k in range(2):  # the orientation the pose reward compares against
+    _, ref_quat = lift.wrist_fk(e._chain, jnp.asarray(h[k, :6]))  # pylint: disable=protected-access
+    angle = rewards.rotation_angle(s.data.xquat[k, idx.wrist_body], ref_quat)
+    assert float(angle) < 1e-3
+  g = np.asarray(idx.hand_geoms)
+  low = (np.asarray(s.data.geom_xpos)[:, g, 2] - env.mj_model.geom_rbound[g]).min(1)
+  top = obj[:, 2] + np.asarray(bank.top)[:2]
+  clear = top + cfg.hand_init.object_clearance
+  assert np.all(low >= clear - 2e-3)
+  assert np.all(np.abs(obj[:, :2]) > 1e-4)  # the xy shift is exercised
+  raised = wrist[:, 2] > h[:2, 2] + obj[:, 2] + 1e-4
+  assert raised.any()
+  np.testing.assert_allclose(low[raised], clear[raised], atol=2e-3)
+  np.testing.assert_allclose(np.asarray(s.data.ctrl)[:, idx.wrist_ctrl], wrist, atol=1e-6)
+  np.testing.assert_allclose(np.asarray(s.data.qpos)[:, idx.finger_qpos],
+                             np.asarray(e._qpos0)[idx.finger_qpos][None].repeat(2, 0))  # pylint: disable=protected-access
+
+  half = lift.LiftEnv(cfglib.apply_overrides(env.config, {
+      "randomize.pseudo_pose_reset": 0.5, "spawn_yaw_noise": 1.0}), bank=bank)
+  keys = jax.random.split(jax.random.PRNGKey(2), 64)
+  q = np.asarray(jax.jit(jax.vmap(half.reset_with_object))(keys, jnp.zeros(64, jnp.int32)).data.qpos)
+  from_pseudo = np.abs(q[:, idx.wrist_qpos[5]] - h[0, 5]) < 1e-6
+  assert 16 < from_pseudo.sum() < 48
+  qz = q[:, idx.object_qpos + 6]         # the object's yaw quaternion z
+  assert np.all(np.abs(qz[from_pseudo]) < 1e-6) and np.all(np.abs(qz[~from_pseudo]) > 0)
+  with pytest.raises(ValueError, match="randomize.pseudo_pose_reset"):
+    envs.load("ShadowLift", config_overrides={**SMALL, "randomize.pseudo_pose_reset": 1.5})
+
+
+def test_pseudo_pose_starts_the_wrist_limit_keeps_inside_are_named(env, capsys):
+  from second_grasp_jax import config as cfglib
+  cfg = cfglib.apply_overrides(env.config, {"randomize.pseudo_pose_reset": 1.0})
+  lift.LiftEnv(cfg, bank=env.bank)
+  assert "pseudo_pose_reset" not in capsys.readouterr().err
+  tall = env.bank.replace(top=env.bank.top + 0.6)
+  lift.LiftEnv(cfglib.apply_overrides(cfg, {"wrist_z_max": 1.0}), bank=tall)
+  err = capsys.readouterr().err
+  assert "randomize.pseudo_pose_reset" in err and "row0" in err

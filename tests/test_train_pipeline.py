@@ -226,10 +226,17 @@ def test_gpu_env_overrides_are_env_keys_and_eval_switches_randomisation_off(
     monkeypatch, tmp_path):
   from second_grasp_jax import envs
   from second_grasp_jax.train import envio
-  cfg = config.default_config("gpu")
+  cfg = config.load("gpu", ['env.overrides=("impl=warp",'
+                            '"randomize.mass_scale=(0.5, 3.0)",'
+                            '"randomize.object_scales=(0.8, 1.0, 1.25, 1.5)",'
+                            '"randomize.pseudo_pose_reset=0.5")'])
   dirs = {k: tmp_path / k for k in ("objects", "contact", "ik")}
   over = envio.env_overrides(cfg, dirs)
   assert over["randomize.object_scales"] == (0.8, 1.0, 1.25, 1.5)
+  assert over["randomize.pseudo_pose_reset"] == 0.5
+  preset = envio.env_overrides(config.default_config("gpu"), dirs)
+  assert preset["randomize.object_scales"] == (0.8, 1.0, 1.25, 1.5)
+  assert "randomize.pseudo_pose_reset" not in preset   # off unless asked for
   from second_grasp_jax import config as cfglib
   from second_grasp_jax.envs import lift
   lift.validate_config(cfglib.apply_overrides(envs.default_config("ShadowLift"),
@@ -241,6 +248,7 @@ def test_gpu_env_overrides_are_env_keys_and_eval_switches_randomisation_off(
   envio.eval_env(cfg, dirs)
   assert seen["randomize.mass_scale"] == (1.0, 1.0)
   assert seen["randomize.object_scales"] == (1.0,)
+  assert seen["randomize.pseudo_pose_reset"] == 0.0
   assert seen["impl"] == "warp"
 
 

@@ -87,9 +87,10 @@ def make_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path], split: st
 def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   """`split -> (env, rows)` over one env holding every row.
 
-  Evaluation sees the objects as they were made: training's mass
-  randomisation and scaled copies (`randomize.mass_scale`,
-  `randomize.object_scales` in env.overrides) are switched off. For
+  Evaluation sees the objects as they were made, from the default start:
+  training's mass randomisation, scaled copies and pseudo-pose starts
+  (`randomize.mass_scale`, `randomize.object_scales`,
+  `randomize.pseudo_pose_reset` in env.overrides) are switched off. For
   diagnosis, `eval.object_scale` / `eval.mass_scale` (default 1) evaluate every
   object at one uniform size (mass x s^3 with it) / one mass factor, and
   `eval.categories` (default: all) keeps only those categories' rows.
@@ -97,7 +98,8 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   ev = cfg.eval
   size, mass = float(ev.object_scale), float(ev.mass_scale)
   env = _load_full(cfg, dirs, {"randomize.mass_scale": (mass, mass),
-                               "randomize.object_scales": (size,)})
+                               "randomize.object_scales": (size,),
+                               "randomize.pseudo_pose_reset": 0.0})
   objects_dir = pathlib.Path(dirs["objects"])
   splits = object_splits(objects_dir)
   keep = tuple(ev.categories)

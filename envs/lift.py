@@ -141,8 +141,8 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # these uniform scales (object_bank.scaled_inputs); (1,): as made.
       # pseudo_pose_reset: the share of worlds (drawn at reset, kept across
       # auto-resets) whose hand starts at the pseudo pose's wrist orientation
-      # and xy, fingers open, raised until its lowest geom clears the object
-      # (the object then starts at yaw 0). The paper
+      # and xy (turned with the object's spawn yaw), fingers open, raised until
+      # its lowest geom clears the object. The paper
       # speaks of an IK-derived "initial hand pose"; with the default start the
       # guidance terms are near zero (docs/benchmarks/train.md). Training only:
       # evaluation starts every world at the default pose.
@@ -307,6 +307,7 @@ class LiftEnv:
     self._warn_hand_starts_inside()
     self._pseudo_low = None
     if config.randomize.pseudo_pose_reset > 0:
+      self._check_wrist_chain_is_xyz()
       self._pseudo_low = self._pseudo_pose_low()
       self._warn_pseudo_starts_inside()
 
@@ -520,11 +521,50 @@ class LiftEnv:
            f"the hand up to {1000 * short.max():.0f} mm short of clearing the "
            f"object (wrist_z_max={self._wrist_z_max:g} m): {names}")
 
-  def _pseudo_pose_start(self, row, obj_pos, qpos, ctrl):
-    """qpos/ctrl with the wrist at the row's pseudo pose (object at `obj_pos`,
-    yaw 0), raised until the open hand clears the object's top."""
+  def _check_wrist_chain_is_xyz(self) -> None:
+    """pseudo_pose_reset composes the object's yaw into the wrist hinges, which
+    assumes one wrist body at the origin with slides x, y, z, then hinges x, y,
+    z about the origin (every bundled hand)."""
+    c = self._chain
+    axes = [(int(t), tuple(np.round(a, 9)), tuple(np.round(p, 9)))
+            for b in c.joints for t, a, p, _ in b]
+    eye = [tuple(float(v) for v in row) for row in np.eye(3)]
+    want = ([(int(mujoco.mjtJoint.mjJNT_SLIDE), e, (0.0,) * 3) for e in eye]
+            + [(int(mujoco.mjtJoint.mjJNT_HINGE), e, (0.0,) * 3) for e in eye])
+    if (len(c.joints) != 1 or np.any(np.asarray(c.body_pos) != 0)
+        or np.any(np.asarray(c.body_quat) != [1, 0, 0, 0]) or axes != want):
+      raise ValueError(f"env config randomize.pseudo_pose_reset: hand "
+                       f"{self._hand.name!r} needs a wrist of slides x, y, z then "
+                       "hinges x, y, z at the origin")
+
+  def _yawed_wrist(self, h6: jax.Array, yaw: jax.Array):
+    """(6,) wrist joints placing the object-frame pseudo pose `h6` on an object
+    turned by `yaw` about z (positions relative to its origin), and whether
+    they reach it (False only near the hinges' gimbal lock).
+
+    The hinges give R = Rx(a) Ry(b) Rz(c); Rz(yaw) R is decomposed the same way.
+    """
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    rz = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    _, quat = wrist_fk(self._chain, h6)
+    r = rz @ rewards.quat_to_mat(quat)
+    angles = jnp.stack([jnp.arctan2(-r[1, 2], r[2, 2]),
+                        jnp.arctan2(r[0, 2], jnp.hypot(r[0, 0], r[0, 1])),
+                        jnp.arctan2(-r[0, 1], r[0, 0])])
+    q = jnp.concatenate([rz @ h6[:3], angles])
+    yaw_quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
+    _, got = wrist_fk(self._chain, q)
+    ok = rewards.rotation_angle(got, rewards.quat_mul(yaw_quat, quat)) < 1e-3
+    return q, ok
+
+  def _pseudo_pose_start(self, row, obj_pos, yaw, qpos, ctrl):
+    """qpos/ctrl with the wrist at the row's pseudo pose on the object at
+    `obj_pos` turned by `yaw`, raised until the open hand clears the object's
+    top, and whether the hinges reach that orientation."""
     idx = self._idx
-    wrist = self._bank.pseudo_h[row, :6].at[:3].add(obj_pos)
+    wrist, ok = self._yawed_wrist(self._bank.pseudo_h[row, :6], yaw)
+    # a turn about z leaves every geom's height, so _pseudo_low still holds
+    wrist = wrist.at[:3].add(obj_pos)
     clear = (obj_pos[2] + self._bank.top[row]
              + self._config.hand_init.object_clearance)
     z = wrist[2] + jnp.maximum(0.0, clear - (wrist[2] + self._pseudo_low[row]))
@@ -532,7 +572,7 @@ class LiftEnv:
     qpos = qpos.at[idx.wrist_qpos].set(wrist)
     lo, hi = self._ctrl_lo[idx.wrist_ctrl], self._ctrl_hi[idx.wrist_ctrl]
     ctrl = ctrl.at[idx.wrist_ctrl].set(jnp.clip(wrist, lo, hi))
-    return qpos, ctrl
+    return qpos, ctrl, ok
 
   def _spawn_z_and_hand_lift(self, row):
     """(spawn z of the object's origin, rise of the hand's start) for bank rows.
@@ -578,7 +618,6 @@ class LiftEnv:
     if pseudo_share > 0:  # static: the default graph is unchanged
       rng, k_pp = jax.random.split(rng)
       from_pseudo = jax.random.uniform(k_pp) < pseudo_share
-      yaw = jnp.where(from_pseudo, 0.0, yaw)
     spawn_z, lift = self._spawn_z_and_hand_lift(row)
     obj_pos = jnp.stack([xy[0], xy[1], spawn_z])
     obj_quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
@@ -592,7 +631,8 @@ class LiftEnv:
     ctrl = ctrl.at[idx.wrist_ctrl[2]].set(
         jnp.clip(z, self._ctrl_lo[idx.wrist_ctrl[2]], self._ctrl_hi[idx.wrist_ctrl[2]]))
     if pseudo_share > 0:
-      q_pp, c_pp = self._pseudo_pose_start(row, obj_pos, qpos, ctrl)
+      q_pp, c_pp, reached = self._pseudo_pose_start(row, obj_pos, yaw, qpos, ctrl)
+      from_pseudo = from_pseudo & reached  # else the default start
       qpos = jnp.where(from_pseudo, q_pp, qpos)
       ctrl = jnp.where(from_pseudo, c_pp, ctrl)
     data = self._data0.replace(qpos=qpos, qvel=jnp.zeros_like(self._data0.qvel),

@@ -483,30 +483,35 @@ def test_object_scales_repeat_each_row_scaled_about_the_origin(tmp_path, env):
 
 def test_pseudo_pose_reset_starts_at_the_pseudo_wrist_clear_of_the_object(env):
   """randomize.pseudo_pose_reset=1: the wrist starts at the row's pseudo pose
-  orientation and xy (object at yaw 0), fingers open, raised until the open
-  hand's lowest geom clears the object's top; ctrl holds the start; a share
-  of 0.5 mixes both starts."""
+  turned with the object's spawn yaw (the pose reward's reference frame),
+  fingers open, raised until the open hand's lowest geom clears the object's
+  top; ctrl holds the start; a share of 0.5 mixes both starts."""
   from second_grasp_jax import config as cfglib
   nq = len(env.index.hand_qpos)
   h = np.zeros((env.bank.size, nq), np.float32)
   h[:, 3] = np.pi                        # palm down (the hands package's rx)
-  h[0, :3], h[0, 5] = (0.02, -0.01, 0.12), 1.0     # down, yawed
+  h[0, :3], h[0, 5] = (0.02, -0.01, 0.12), 1.0     # down, turned
   h[1, :3], h[1, 4] = (-0.03, 0.02, 0.02), 1.2     # tilted towards the side
   bank = env.bank.replace(pseudo_h=jnp.asarray(h))
   cfg = cfglib.apply_overrides(env.config, {"randomize.pseudo_pose_reset": 1.0,
-                                            "spawn_xy_noise": 0.02})
+                                            "spawn_xy_noise": 0.02,
+                                            "spawn_yaw_noise": 3.0})
   e = lift.LiftEnv(cfg, bank=bank)
   rows = jnp.arange(2)
   s = jax.jit(jax.vmap(e.reset_with_object))(jax.random.split(jax.random.PRNGKey(1), 2), rows)
   idx = env.index
   obj = np.asarray(s.data.qpos)[:, idx.object_qpos:idx.object_qpos + 7]
-  np.testing.assert_allclose(obj[:, 3:], [[1, 0, 0, 0]] * 2, atol=1e-6)  # yaw 0
+  yaw = 2 * np.arctan2(obj[:, 6], obj[:, 3])
+  assert np.all(np.abs(obj[:, :2]) > 1e-4) and np.all(np.abs(yaw) > 1e-3)
   wrist = np.asarray(s.data.qpos)[:, idx.wrist_qpos]
-  np.testing.assert_allclose(wrist[:, :2], h[:2, :2] + obj[:, :2], atol=1e-6)
-  np.testing.assert_allclose(wrist[:, 3:], h[:2, 3:6], atol=1e-6)
-  assert np.all(wrist[:, 2] >= h[:2, 2] + obj[:, 2] - 1e-6)
-  for k in range(2):  # the orientation the pose reward compares against
+  for k in range(2):
+    c, sn = np.cos(yaw[k]), np.sin(yaw[k])
+    xy = obj[k, :2] + np.array([[c, -sn], [sn, c]]) @ h[k, :2]
+    np.testing.assert_allclose(wrist[k, :2], xy, atol=1e-5)
+    assert wrist[k, 2] >= h[k, 2] + obj[k, 2] - 1e-6
+    # the orientation the pose reward compares against: object quat x pseudo's
     _, ref_quat = lift.wrist_fk(e._chain, jnp.asarray(h[k, :6]))  # pylint: disable=protected-access
+    ref_quat = rewards.quat_mul(jnp.asarray(obj[k, 3:]), ref_quat)
     angle = rewards.rotation_angle(s.data.xquat[k, idx.wrist_body], ref_quat)
     assert float(angle) < 1e-3
   g = np.asarray(idx.hand_geoms)
@@ -514,7 +519,6 @@ def test_pseudo_pose_reset_starts_at_the_pseudo_wrist_clear_of_the_object(env):
   top = obj[:, 2] + np.asarray(bank.top)[:2]
   clear = top + cfg.hand_init.object_clearance
   assert np.all(low >= clear - 2e-3)
-  assert np.all(np.abs(obj[:, :2]) > 1e-4)  # the xy shift is exercised
   raised = wrist[:, 2] > h[:2, 2] + obj[:, 2] + 1e-4
   assert raised.any()
   np.testing.assert_allclose(low[raised], clear[raised], atol=2e-3)
@@ -523,13 +527,13 @@ def test_pseudo_pose_reset_starts_at_the_pseudo_wrist_clear_of_the_object(env):
                              np.asarray(e._qpos0)[idx.finger_qpos][None].repeat(2, 0))  # pylint: disable=protected-access
 
   half = lift.LiftEnv(cfglib.apply_overrides(env.config, {
-      "randomize.pseudo_pose_reset": 0.5, "spawn_yaw_noise": 1.0}), bank=bank)
+      "randomize.pseudo_pose_reset": 0.5}), bank=bank)
   keys = jax.random.split(jax.random.PRNGKey(2), 64)
   q = np.asarray(jax.jit(jax.vmap(half.reset_with_object))(keys, jnp.zeros(64, jnp.int32)).data.qpos)
-  from_pseudo = np.abs(q[:, idx.wrist_qpos[5]] - h[0, 5]) < 1e-6
+  hinges = q[:, idx.wrist_qpos[3:]]
+  default = np.asarray(half._qpos0)[idx.wrist_qpos[3:]]  # pylint: disable=protected-access
+  from_pseudo = np.abs(hinges - default).max(1) > 1e-4
   assert 16 < from_pseudo.sum() < 48
-  qz = q[:, idx.object_qpos + 6]         # the object's yaw quaternion z
-  assert np.all(np.abs(qz[from_pseudo]) < 1e-6) and np.all(np.abs(qz[~from_pseudo]) > 0)
   with pytest.raises(ValueError, match="randomize.pseudo_pose_reset"):
     envs.load("ShadowLift", config_overrides={**SMALL, "randomize.pseudo_pose_reset": 1.5})
 

@@ -30,15 +30,24 @@ case "$job" in
   trainbench)  # PPO env steps/s including learning, synthetic objects
     log trainbench; timeout "${TB_S:-200}" python3 -m second_grasp_jax.train.bench \
       --out-json "$OUT/train_bench.json" --out-md "$OUT/train_bench.md" "$@" 2>&1 | tail -20 ;;
-  train)
-    log train; timeout "${TRAIN_S:-480}" python3 -m second_grasp_jax.cli pipeline --config gpu \
-      --run-dir runs/gpu "$@" 2>&1 | tr '\r' '\n' | grep -v '^Module' | tail -60
-    cp runs/gpu/train/metrics.jsonl runs/gpu/train/curves.png runs/gpu/eval/eval.json \
-      runs/gpu/eval/eval.md "$OUT/" 2>/dev/null || true
+  train)  # RUN=runs/NAME trains in its own run folder, made from runs/gpu's
+          # upstream stages (objects, renders, contact maps, pseudo poses), so an
+          # experiment leaves runs/gpu's checkpoints alone
+    run=${RUN:-runs/gpu}
+    if [ ! -d "$run" ]; then
+      mkdir -p "$run"
+      for f in runs/gpu/*; do
+        case "$(basename "$f")" in train|eval) ;; *) cp -r "$f" "$run/" ;; esac
+      done
+    fi
+    log "train in $run"; timeout "${TRAIN_S:-480}" python3 -m second_grasp_jax.cli pipeline --config gpu \
+      --run-dir "$run" "$@" 2>&1 | tr '\r' '\n' | grep -v '^Module' | tail -60
+    cp "$run"/train/metrics.jsonl "$run"/train/curves.png "$run"/eval/eval.json \
+      "$run"/eval/eval.md "$OUT/" 2>/dev/null || true
     # The newest checkpoint, the exported policy and the logs come back as one
     # file ($OUT returns at most 8 files), so a run cut by the call's limit can
     # resume on a fresh machine: untar into runs/gpu and carry it again.
-    ( cd runs/gpu && newest=$(ls train/checkpoints/step_*.json 2>/dev/null | tail -1) \
+    ( cd "$run" && newest=$(ls train/checkpoints/step_*.json 2>/dev/null | tail -1) \
       && { find train -path train/tb -prune -o -path train/checkpoints -prune \
              -o -path train/previous -prune -o -type f -print
            echo "$newest"; echo "${newest%.json}.npz"; } > /tmp/train_files \

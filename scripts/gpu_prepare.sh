@@ -21,7 +21,7 @@ if [ ! -d .whl ]; then
     warp-lang==1.19.0 coacd embreex
   # what training does not need goes to .wc0 (the peer bench) and with the chunks
   mv .whl/playground-* .whl/lxml-* .whl/glfw-* .whl/flask* .whl/mediapy-* .whl/imageio-* .wc0/
-  mv .whl/coacd-* .wc2/; mv .whl/embreex-* .wc3/
+  mv .whl/coacd-* .whl/pyopengl-* .wc2/; mv .whl/embreex-* .wc3/
   mv .whl/mink-* .whl/daqp-* .whl/qpsolvers-* .wc1/  # the IK peer (gpu_jobs.sh ik)
   w=$(ls .whl/warp_lang-*.whl)
   ( cd .whl && md5sum "$(basename "$w")" > ../.wc3/warp.md5 )

@@ -30,7 +30,7 @@ setup() {
            --target /tmp/site /root/wc/warp_lang-*.whl \
       && touch /tmp/site/.warp
   fi
-  # Other wheels that travelled with the chunks (embreex, coacd).
+  # Other wheels that travelled with the chunks (coacd, pyopengl, mink, embreex).
   extra=$(ls /root/wc/*.whl 2>/dev/null | grep -v warp_lang || true)
   if [ -n "$extra" ] && [ ! -f /tmp/site/.extra ]; then
     python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir \

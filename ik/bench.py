@@ -467,7 +467,7 @@ def _write(results: dict, out_json, out_md) -> None:
   if by_it:
     lines += [
         f"GPU poses/s by iterations (batch {results.get('gpu_batch')}): "
-        + ", ".join(f"{k}: {v:.0f}" for k, v in by_it.items()) + ".",
+        + ", ".join(f"{k}: {by_it[k]:.0f}" for k in sorted(by_it, key=int)) + ".",
         "",
     ]
   lines += [

@@ -34,6 +34,7 @@ case "$job" in
           # upstream stages (objects, renders, contact maps, pseudo poses), so an
           # experiment leaves runs/gpu's checkpoints alone
     run=${RUN:-runs/gpu}
+    [ -d runs/gpu ] || { echo "gpu_jobs.sh train: carry runs/gpu (scripts/gpu_prepare.sh)" >&2; exit 2; }
     if [ ! -d "$run" ]; then
       mkdir -p "$run"
       for f in runs/gpu/*; do
@@ -46,7 +47,7 @@ case "$job" in
       "$run"/eval/eval.md "$OUT/" 2>/dev/null || true
     # The newest checkpoint, the exported policy and the logs come back as one
     # file ($OUT returns at most 8 files), so a run cut by the call's limit can
-    # resume on a fresh machine: untar into runs/gpu and carry it again.
+    # resume on a fresh machine: untar into the run folder and carry it again.
     ( cd "$run" && newest=$(ls train/checkpoints/step_*.json 2>/dev/null | tail -1) \
       && { find train -path train/tb -prune -o -path train/checkpoints -prune \
              -o -path train/previous -prune -o -type f -print

@@ -4,7 +4,7 @@
 #   .wc1 .wc2 .wc3    warp-lang split in three chunks (+ warp.md5 in .wc3)
 #   runs/gpu          the gpu preset's objects, contact maps and pseudo poses,
 #                     trimmed for the transfer (scripts/pack_run.sh)
-# Each step is skipped when its output exists. Takes about 12 minutes on the
+# Each step is skipped when its output exists. Takes about 15 minutes on the
 # 2-core box (the pipeline dominates); start it first thing in a session.
 set -euo pipefail
 cd "$(dirname "$0")/.."

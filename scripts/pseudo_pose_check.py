@@ -32,7 +32,7 @@ def main():
   ik = np.load(f"{run}/ik/{a.hand}/pseudo_poses.npz")
   n_ik = ik["h"].shape[0]
   # the env is built without the preset's size copies: bank row r is IK row r
-  rows = np.arange(0, n_ik, max(1, n_ik // a.rows))
+  rows = np.arange(0, n_ik, max(1, n_ik // max(1, a.rows)))
   d = mujoco.MjData(m)
   err = []
   for r in rows:

@@ -508,18 +508,21 @@ class LiftEnv:
     """Names the rows whose pseudo-pose start the wrist z limit keeps too low."""
     rows = jnp.arange(self._bank.size)
     spawn_z, _ = self._spawn_z_and_hand_lift(rows)
-    h = np.asarray(self._bank.pseudo_h[:, :6])
-    need = np.maximum(
-        h[:, 2] + np.asarray(spawn_z),
-        np.asarray(spawn_z + self._bank.top) + self._config.hand_init.object_clearance
-        - np.asarray(self._pseudo_low))
-    short = need - self._wrist_z_max
+    # a turn about z leaves the wrist's height: yaw 0 gives every row's need
+    z = self._pseudo_start_z(rows, spawn_z, self._bank.pseudo_h[:, 2] + spawn_z)
+    self._warn_short_of_clearing(np.asarray(z), "randomize.pseudo_pose_reset: ")
+
+  def _warn_short_of_clearing(self, wrist_z: np.ndarray, prefix: str = "") -> None:
+    """Names the rows whose hand start `wrist_z` (R,) is above the wrist z limit,
+    so that the hand starts lower, short of clearing the object."""
+    short = wrist_z - self._wrist_z_max
     bad = np.flatnonzero(short > 1e-3)
     if bad.size:
       names = ", ".join(self.row_names[k] for k in bad[:5])
-      warn(f"randomize.pseudo_pose_reset: {bad.size} bank rows would start with "
-           f"the hand up to {1000 * short.max():.0f} mm short of clearing the "
-           f"object (wrist_z_max={self._wrist_z_max:g} m): {names}")
+      warn(f"{prefix}{bad.size} bank rows start with the hand up to "
+           f"{1000 * short.max():.0f} mm short of clearing the object "
+           f"(wrist_z_max={self._wrist_z_max:g} m): {names}"
+           + (", ..." if bad.size > 5 else ""))
 
   def _check_wrist_chain_is_xyz(self) -> None:
     """pseudo_pose_reset composes the object's yaw into the wrist hinges, which
@@ -557,6 +560,12 @@ class LiftEnv:
     ok = rewards.rotation_angle(got, rewards.quat_mul(yaw_quat, quat)) < 1e-3
     return q, ok
 
+  def _pseudo_start_z(self, row, spawn_z, wrist_z):
+    """Wrist z slide of a pseudo-pose start (before the z limit): `wrist_z`,
+    raised until the open hand's lowest geom clears the object's top."""
+    clear = spawn_z + self._bank.top[row] + self._config.hand_init.object_clearance
+    return wrist_z + jnp.maximum(0.0, clear - (wrist_z + self._pseudo_low[row]))
+
   def _pseudo_pose_start(self, row, obj_pos, yaw, qpos, ctrl):
     """qpos/ctrl with the wrist at the row's pseudo pose on the object at
     `obj_pos` turned by `yaw`, raised until the open hand clears the object's
@@ -565,9 +574,7 @@ class LiftEnv:
     wrist, ok = self._yawed_wrist(self._bank.pseudo_h[row, :6], yaw)
     # a turn about z leaves every geom's height, so _pseudo_low still holds
     wrist = wrist.at[:3].add(obj_pos)
-    clear = (obj_pos[2] + self._bank.top[row]
-             + self._config.hand_init.object_clearance)
-    z = wrist[2] + jnp.maximum(0.0, clear - (wrist[2] + self._pseudo_low[row]))
+    z = self._pseudo_start_z(row, obj_pos[2], wrist[2])
     wrist = wrist.at[2].set(jnp.minimum(z, self._wrist_z_max))
     qpos = qpos.at[idx.wrist_qpos].set(wrist)
     lo, hi = self._ctrl_lo[idx.wrist_ctrl], self._ctrl_hi[idx.wrist_ctrl]
@@ -593,14 +600,7 @@ class LiftEnv:
     """Names the rows whose hand start the wrist z limit keeps too low."""
     _, lift = self._spawn_z_and_hand_lift(jnp.arange(self._bank.size))
     z0 = float(self._qpos0[self._idx.wrist_qpos[2]])
-    short = np.asarray(z0 + lift) - self._wrist_z_max
-    bad = np.flatnonzero(short > 1e-3)
-    if bad.size:
-      names = ", ".join(self.row_names[k] for k in bad[:5])
-      warn(f"{bad.size} bank rows start with the hand up to "
-           f"{1000 * short.max():.0f} mm short of clearing the object "
-           f"(wrist_z_max={self._wrist_z_max:g} m): {names}"
-           + (", ..." if bad.size > 5 else ""))
+    self._warn_short_of_clearing(np.asarray(z0 + lift))
 
   def reset_with_object(self, rng: jax.Array, row: jax.Array) -> State:
     """Resets one world holding bank row `row` (() int32)."""
@@ -614,10 +614,6 @@ class LiftEnv:
                             maxval=cfg.spawn_xy_noise)
     yaw = jax.random.uniform(k_yaw, (), minval=-cfg.spawn_yaw_noise,
                              maxval=cfg.spawn_yaw_noise)
-    pseudo_share = float(cfg.randomize.pseudo_pose_reset)
-    if pseudo_share > 0:  # static: the default graph is unchanged
-      rng, k_pp = jax.random.split(rng)
-      from_pseudo = jax.random.uniform(k_pp) < pseudo_share
     spawn_z, lift = self._spawn_z_and_hand_lift(row)
     obj_pos = jnp.stack([xy[0], xy[1], spawn_z])
     obj_quat = jnp.array([jnp.cos(yaw / 2), 0.0, 0.0, jnp.sin(yaw / 2)])
@@ -630,9 +626,12 @@ class LiftEnv:
     qpos = qpos.at[idx.wrist_qpos[2]].set(z)
     ctrl = ctrl.at[idx.wrist_ctrl[2]].set(
         jnp.clip(z, self._ctrl_lo[idx.wrist_ctrl[2]], self._ctrl_hi[idx.wrist_ctrl[2]]))
-    if pseudo_share > 0:
+    pseudo_share = float(cfg.randomize.pseudo_pose_reset)
+    if pseudo_share > 0:  # static: the default graph is unchanged
+      rng, k_pp = jax.random.split(rng)
       q_pp, c_pp, reached = self._pseudo_pose_start(row, obj_pos, yaw, qpos, ctrl)
-      from_pseudo = from_pseudo & reached  # else the default start
+      # where the hinges cannot reach the pose: the default start
+      from_pseudo = (jax.random.uniform(k_pp) < pseudo_share) & reached
       qpos = jnp.where(from_pseudo, q_pp, qpos)
       ctrl = jnp.where(from_pseudo, c_pp, ctrl)
     data = self._data0.replace(qpos=qpos, qvel=jnp.zeros_like(self._data0.qvel),

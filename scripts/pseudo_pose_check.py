@@ -5,11 +5,14 @@
 2. Reach: how far the hand's reset orientation is from each pseudo pose's
    (the pose reward's dphi at t = 0, object yaw 0), and which way the
    initially downward-facing wrist axis points in the pseudo poses.
+3. Yaw: the share of rows whose pseudo pose the wrist hinges reach on the
+   object turned by a random yaw (`randomize.pseudo_pose_reset` starts).
 
 Usage: .venv/bin/python scripts/pseudo_pose_check.py [RUN_DIR] [--rows N]
 """
 import argparse
 
+import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -60,6 +63,11 @@ def main():
   print(f"reach: the reset's downward wrist axis in the pseudo poses: down "
         f"{np.mean(down[:, 2] < -0.3):.0%}, horizontal "
         f"{np.mean(np.abs(down[:, 2]) <= 0.3):.0%}, up {np.mean(down[:, 2] > 0.3):.0%}")
+
+  h6 = jnp.asarray(bank.pseudo_h[:n_ik, :6])
+  yaw = jax.random.uniform(jax.random.PRNGKey(0), (n_ik,), minval=-np.pi, maxval=np.pi)
+  _, ok = jax.jit(jax.vmap(env._yawed_wrist))(h6, yaw)  # pylint: disable=protected-access
+  print(f"yaw: {int(np.sum(ok))} of {n_ik} rows reached at random yaws")
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ from second_grasp_jax.envs import rewards
 from second_grasp_jax.envs import scene as scene_lib
 from second_grasp_jax.progress import warn
 
-REWARD_TERMS = ("pose", "contact", "approach", "lift", "goal", "bonus")
+REWARD_TERMS = ("pose", "contact", "approach", "lift", "goal", "bonus", "intent")
 HAND_FOR_ENV = {"ShadowLift": "shadow", "AllegroLift": "allegro",
                 "LeapLift": "leap"}
 
@@ -133,6 +133,9 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
           lift_height=0.63, high_height=0.80,
           # weights of the terms in the total (the paper: all 1)
           pose=1.0, contact=1.0, approach=1.0, lift=1.0, goal=1.0, bonus=1.0,
+          # ours, off as in the paper: the goal bonus again, weighted by
+          # exp(-SAD / intent_scale) (rewards.intent_reward)
+          intent=0.0, intent_scale=0.02,
       ),
       # Domain randomisation, drawn per world at reset (a world keeps it across
       # auto-resets, as it keeps its object): the object's mass (and inertia)
@@ -148,6 +151,14 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # evaluation starts every world at the default pose.
       randomize=dict(mass_scale=(1.0, 1.0), object_scales=(1.0,),
                      pseudo_pose_reset=0.0),
+      # region_in_world: the actor also sees the requested region where the
+      # hand is: its centroid relative to the palm, its principal axis in the
+      # world frame, each fingertip relative to the centroid and each
+      # fingertip's distance to the nearest contact-map point (all from the
+      # contact map, which every object has at test time). `contact_region`
+      # alone is in the object frame, so the policy would have to learn the
+      # rotation by the object's pose. Off: the layout of earlier policies.
+      observation=dict(region_in_world=False),
       success=dict(radius=0.05, hold_steps=20),
       bounds=dict(table_margin=0.0, z_min=0.5, z_max=2.0, hand_radius=1.2,
                   max_speed=50.0),
@@ -199,6 +210,8 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
     bad("success.radius", "must be > 0")
   if not 0 <= cfg.reward.kappa_floor <= 1:
     bad("reward.kappa_floor", "must be in [0, 1]")
+  if not cfg.reward.intent_scale > 0:
+    bad("reward.intent_scale", "must be > 0 (m)")
   if len(cfg.hand_init.wrist_rot) != 3:
     bad("hand_init.wrist_rot", "needs 3 angles")
   if not cfg.hand_init.object_clearance >= 0:
@@ -788,16 +801,17 @@ class LiftEnv:
     task = rewards.task_terms(q["tips"], q["palm"], q["object_pos"], info["goal"],
                               action[2], rc.lift_height, rc.high_height,
                               success_radius=self._config.success.radius)
+    sad = rewards.success_affordance_distance(q["region_dist"], touching)
     terms = {
         "pose": rewards.pose_reward(track, kappa, rc.beta),
         "contact": rewards.contact_reward(track, b, rc.beta_c),
         "approach": task["approach"], "lift": task["lift"],
         "goal": task["goal"], "bonus": task["bonus"],
+        "intent": rewards.intent_reward(task["bonus"], sad, rc.intent_scale),
     }
     extras = {"track": track, "dw": dw, "dphi": dphi, "dtheta": dtheta, "b": b,
               "on_region": on_region, "touching": touching, "gate": task["gate"],
-              "sad": rewards.success_affordance_distance(q["region_dist"],
-                                                         touching)}
+              "sad": sad}
     return terms, extras
 
   def _observe(self, data, info, q) -> dict[str, jax.Array]:
@@ -827,6 +841,8 @@ class LiftEnv:
         ("last_action", info["last_action"]),
         ("progress", (info["t"] / cfg.episode_length)[None]),
     ]
+    if cfg.observation.region_in_world:
+      actor_parts += self._region_in_world(q, b.region[row])
     targets_world = obj + rewards.quat_rotate(q["object_quat"][None],
                                               b.fingertip_targets[row])
     rc = cfg.reward
@@ -837,7 +853,8 @@ class LiftEnv:
         ("pseudo_pose", b.pseudo_h[row]),
         ("ref_wrist_rel_wrist", q["ref_pos"] - q["wrist_pos"]),
         ("track_errors", jnp.stack([dw, dphi, dtheta])),
-        ("fingertip_region_dist", jnp.minimum(q["region_dist"], 1.0)),
+        *([] if cfg.observation.region_in_world else [
+            ("fingertip_region_dist", jnp.minimum(q["region_dist"], 1.0))]),
         ("fingertip_surface_dist", jnp.clip(q["surface_dist"], -1.0, 1.0)),
         ("fingertip_touch", (q["surface_dist"] < rc.touch_threshold).astype(
             jnp.float32)),
@@ -853,6 +870,22 @@ class LiftEnv:
     actor = jnp.concatenate([v for _, v in actor_parts])
     critic = jnp.concatenate([v for _, v in critic_parts])
     return {"state": actor, "privileged_state": critic}
+
+  @staticmethod
+  def _region_in_world(q, region) -> list[tuple[str, jax.Array]]:
+    """Actor parts locating the requested region relative to the hand.
+
+    Args:
+      q: `_quantities` of this step; region: (9,) `object_bank.region_summary`
+        (centroid, principal axis, extent; object frame).
+    """
+    centroid = q["object_pos"] + rewards.quat_rotate(q["object_quat"], region[:3])
+    return [
+        ("region_rel_palm", centroid - q["palm"]),
+        ("region_axis_world", rewards.quat_rotate(q["object_quat"], region[3:6])),
+        ("fingertips_rel_region", (q["tips"] - centroid).ravel()),
+        ("fingertip_region_dist", jnp.minimum(q["region_dist"], 1.0)),
+    ]
 
   def _is_bad(self, data, q) -> jax.Array:
     """A world that went NaN/inf, unstable or out of bounds."""

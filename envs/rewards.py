@@ -5,6 +5,9 @@ Paper appendix ("Reward Terms"):
   r_pose    = beta * kappa_t * r_track          (beta = 0.55)
   r_contact = beta_c * b_t * r_track            (beta_c = 0.25)
   r_task    = approach + lift + goal + bonus    (UniDexGrasp / ResDex)
+and one term of ours, off by default (weight 0): r_intent = bonus * exp(-SAD /
+s), the goal bonus again, scaled by how close the touching fingertips are to
+the intended region (see intent_reward).
 with lw, lphi, ltheta = 7.0, 2.0, 0.12 and kappa_t decaying over the first 80
 steps to 0.15. Every function here works on one world (vmap for a batch) and
 takes plain arrays, so tests compare each with a float64 NumPy reference.
@@ -198,6 +201,25 @@ def task_terms(fingertip_pos, palm_pos, object_pos, goal_pos, action_z,
       "bonus": gate * bonus,
       "gate": gate,
   }
+
+
+def intent_reward(bonus, sad, scale=0.02):
+  """r_intent = bonus * exp(-SAD / scale): an intent-weighted goal bonus.
+
+  Not in the paper. Its guidance terms pay only near the pseudo pose (r_track
+  is ~0 elsewhere), so a policy that lifts the object by any part earns almost
+  all of the reward (docs/benchmarks/train.md). This term pays only while the
+  object is held at the goal, and more the closer the touching fingertips are
+  to the requested part, so it never pays for resting on the region without
+  lifting.
+
+  Args:
+    bonus: () the task bonus this step (gate * 1/(1 + 10 d) within the
+      success radius, else 0).
+    sad: () success affordance distance this step (m).
+    scale: metres; 0.02 gives 0.6 at SAD = 1 cm and 0.14 at ISR's 4 cm.
+  """
+  return bonus * jnp.exp(-sad / scale)
 
 
 # ----------------------------------------------------------------------------

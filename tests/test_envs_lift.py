@@ -191,6 +191,10 @@ def _np_reference(env, before, action, after, w):
   palm = f64(after.data.site_xpos[w])[idx.palm_site]
   goal = f64(after.info["goal"][w])
   task = np_task(tips, palm, obj_p, goal, float(action[w, 2]))
+  touching = np.array(sdf) < cfg.reward.touch_threshold
+  sad = region[touching].mean() if touching.any() else region.mean()
+  task["intent"] = (cfg.reward.intent * task["bonus"]
+                    * np.exp(-sad / cfg.reward.intent_scale))
   return {"pose": 0.55 * kappa * track, "contact": 0.25 * b * track, **task}, track
 
 
@@ -547,3 +551,44 @@ def test_pseudo_pose_starts_the_wrist_limit_keeps_inside_are_named(env, capsys):
   lift.LiftEnv(cfglib.apply_overrides(cfg, {"wrist_z_max": 1.0}), bank=tall)
   err = capsys.readouterr().err
   assert "randomize.pseudo_pose_reset" in err and "row0" in err
+
+
+def test_region_in_world_observation_matches_numpy(env):
+  """observation.region_in_world=True: the actor's region parts are the
+  region's centroid and axis moved by the object's pose (MuJoCo's rotation),
+  and the default layout is unchanged."""
+  from second_grasp_jax import config as cfglib
+  e = lift.LiftEnv(cfglib.apply_overrides(env.config, {
+      "observation.region_in_world": True, "spawn_yaw_noise": 3.0}), bank=env.bank)
+  rows = jnp.arange(2)
+  s = jax.jit(jax.vmap(e.reset_with_object))(
+      jax.random.split(jax.random.PRNGKey(4), 2), rows)
+  layout = {n: (a, b) for n, a, b in e.obs_layout["state"]}
+  base = {n for n, _, _ in env.obs_layout["state"]}
+  assert set(layout) - base == {"region_rel_palm", "region_axis_world",
+                                "fingertips_rel_region", "fingertip_region_dist"}
+  assert e.observation_size["state"][0] == (env.observation_size["state"][0]
+                                            + 3 + 3 + 4 * len(env.index.fingertip_sites))
+  crit = [n for n, _, _ in e.obs_layout["privileged_state"]]
+  assert len(crit) == len(set(crit))
+  idx = env.index
+  for k in range(2):
+    obs = np.asarray(s.obs["state"][k], np.float64)
+    part = lambda n: obs[layout[n][0]:layout[n][1]]  # noqa: E731
+    region = np.asarray(env.bank.region[k], np.float64)
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.asarray(s.data.xquat[k, idx.object_body], np.float64))
+    rot = rot.reshape(3, 3)
+    centroid = np.asarray(s.data.xpos[k, idx.object_body]) + rot @ region[:3]
+    palm = np.asarray(s.data.site_xpos[k, idx.palm_site])
+    tips = np.asarray(s.data.site_xpos[k, idx.fingertip_sites])
+    np.testing.assert_allclose(part("region_rel_palm"), centroid - palm, atol=1e-5)
+    np.testing.assert_allclose(part("region_axis_world"), rot @ region[3:6], atol=1e-5)
+    np.testing.assert_allclose(part("fingertips_rel_region"),
+                               (tips - centroid).ravel(), atol=1e-5)
+    tips_obj = (tips - np.asarray(s.data.xpos[k, idx.object_body])) @ rot
+    pts = np.asarray(env.bank.contact_points[k], np.float64)
+    valid = np.asarray(env.bank.contact_valid[k]) > 0
+    near = np.linalg.norm(tips_obj[:, None] - pts[None], axis=-1)[:, valid].min(1)
+    np.testing.assert_allclose(part("fingertip_region_dist"), np.minimum(near, 1.0),
+                               atol=1e-5)

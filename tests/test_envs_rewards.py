@@ -139,6 +139,16 @@ def test_contact_indicator_and_sad():
                              np.mean([0.005, 0.1, 0.03]), atol=1e-6)
 
 
+def test_intent_reward_is_the_bonus_weighted_by_sad():
+  f = jax.jit(rewards.intent_reward)
+  for bonus, sad, scale in [(0.0, 0.0, 0.02), (0.8, 0.01, 0.02),
+                            (1.0, 0.04, 0.02), (0.5, 0.3, 0.05)]:
+    np.testing.assert_allclose(f(jnp.float32(bonus), jnp.float32(sad), scale),
+                               bonus * np.exp(-sad / scale), rtol=1e-6, atol=1e-9)
+  # closer to the intended region pays more, and nothing without the bonus
+  assert f(1.0, 0.01) > f(1.0, 0.04) > 0.0 == f(0.0, 0.0)
+
+
 def _run_success(dists, required=20):
   hold = succ = latch = jnp.zeros(())
   out = []

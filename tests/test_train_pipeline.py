@@ -226,17 +226,22 @@ def test_gpu_env_overrides_are_env_keys_and_eval_switches_randomisation_off(
     monkeypatch, tmp_path):
   from second_grasp_jax import envs
   from second_grasp_jax.train import envio
-  cfg = config.load("gpu", ['env.overrides=("impl=warp",'
-                            '"randomize.mass_scale=(0.5, 3.0)",'
-                            '"randomize.object_scales=(0.8, 1.0, 1.25, 1.5)",'
-                            '"randomize.pseudo_pose_reset=0.5")'])
+  cfg = config.load("gpu")
   dirs = {k: tmp_path / k for k in ("objects", "contact", "ik")}
   over = envio.env_overrides(cfg, dirs)
   assert over["randomize.object_scales"] == (0.8, 1.0, 1.25, 1.5)
   assert over["randomize.pseudo_pose_reset"] == 0.5
-  preset = envio.env_overrides(config.default_config("gpu"), dirs)
-  assert preset["randomize.object_scales"] == (0.8, 1.0, 1.25, 1.5)
-  assert "randomize.pseudo_pose_reset" not in preset   # off unless asked for
+  assert over["reward.intent"] == 2.0 and over["observation.region_in_world"]
+  # the ablation switches win over the preset's env.overrides
+  task_only = envio.env_overrides(config.load(
+      "gpu", ["guidance.pose_reward=False", "guidance.contact_reward=False"]), dirs)
+  assert task_only["randomize.pseudo_pose_reset"] == 0.0
+  assert task_only["reward.intent"] == task_only["reward.contact"] == 0.0
+  assert task_only["reward.pose"] == 0.0
+  pose_only = envio.env_overrides(config.load(
+      "gpu", ["guidance.contact_reward=False"]), dirs)
+  assert pose_only["randomize.pseudo_pose_reset"] == 0.5
+  assert pose_only["reward.intent"] == 0.0
   from second_grasp_jax import config as cfglib
   from second_grasp_jax.envs import lift
   lift.validate_config(cfglib.apply_overrides(envs.default_config("ShadowLift"),

@@ -197,8 +197,17 @@ def _gpu(d: dict[str, Any]) -> None:
   # x0.8, x1.25 and x1.5 size (constant density): the 5.2-minute policy failed
   # on the unseen kettles for their size, not their mass (docs/benchmarks/
   # train.md), and a jar or can at x1.5 is kettle-sized.
+  # Half the training worlds start at the pseudo pose's wrist (the paper's
+  # IK-derived initial hand pose; evaluation always starts at the default
+  # pose), the goal bonus is paid again weighted by how close the fingertips
+  # hold the requested part (reward.intent), and the actor sees that part
+  # relative to the hand: on one H200 at 9 minutes these lifted unseen GSR
+  # from 77 to 88 % and unseen ISR from 48 to 65 % (docs/benchmarks/train.md).
   d["env"].update(overrides=("impl=warp", "randomize.mass_scale=(0.5, 3.0)",
-                             "randomize.object_scales=(0.8, 1.0, 1.25, 1.5)"))
+                             "randomize.object_scales=(0.8, 1.0, 1.25, 1.5)",
+                             "randomize.pseudo_pose_reset=0.5",
+                             "reward.intent=2.0",
+                             "observation.region_in_world=True"))
   # Playground LEAP-like settings (peers.md): 8192 envs, unroll 20-40, 32
   # minibatches, 4 updates per batch, gamma 0.99, lr 3e-4, entropy 1e-2.
   d["ppo"].update(num_timesteps=400_000_000, num_envs=8192, episode_length=200,

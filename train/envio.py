@@ -39,11 +39,14 @@ def env_overrides(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]
       "success.radius": float(cfg.eval.success_radius),
       "success.hold_steps": int(cfg.eval.success_steps),
   }
-  if not cfg.guidance.pose_reward:
-    over["reward.pose"] = 0.0
-  if not cfg.guidance.contact_reward:
-    over["reward.contact"] = 0.0
   over.update(cfglib.parse_overrides(cfg.env.overrides))  # same parser as --set
+  # The guidance switches (the ablation table) win over env.overrides: with
+  # the pseudo pose off, no term or start uses it; with the contact map off,
+  # no term pays for touching the region.
+  if not cfg.guidance.pose_reward:
+    over.update({"reward.pose": 0.0, "randomize.pseudo_pose_reset": 0.0})
+  if not cfg.guidance.contact_reward:
+    over.update({"reward.contact": 0.0, "reward.intent": 0.0})
   return over
 
 

@@ -592,3 +592,26 @@ def test_region_in_world_observation_matches_numpy(env):
     near = np.linalg.norm(tips_obj[:, None] - pts[None], axis=-1)[:, valid].min(1)
     np.testing.assert_allclose(part("fingertip_region_dist"), np.minimum(near, 1.0),
                                atol=1e-5)
+
+
+def test_intent_term_is_the_bonus_weighted_by_the_steps_sad(env, first):
+  """The env's intent term (weight 0 in the recorded rollouts, where no object
+  reaches the goal) on one world's quantities with the object held at the
+  goal: bonus x exp(-SAD / intent_scale), SAD over the touching fingertips."""
+  info = jax.tree_util.tree_map(lambda x: x[0], first.info)
+  data = jax.tree_util.tree_map(lambda x: x[0], first.data)
+  q = dict(env._quantities(data, info))  # pylint: disable=protected-access
+  f = len(env.index.fingertip_sites)
+  q["tips"] = jnp.broadcast_to(q["object_pos"], (f, 3))   # holding: gate = 1
+  q["palm"] = q["object_pos"]
+  info["goal"] = q["object_pos"]                          # at the goal: bonus = 1
+  region = np.linspace(0.005, 0.05, f)
+  touching = np.arange(f) % 2 == 0
+  q["region_dist"] = jnp.asarray(region, jnp.float32)
+  q["surface_dist"] = jnp.asarray(np.where(touching, 0.0, 0.05), jnp.float32)
+  terms, extras = env._reward_terms(q, info, jnp.zeros(env.action_size))  # pylint: disable=protected-access
+  assert float(terms["bonus"]) == 1.0
+  sad = region[touching].mean()
+  np.testing.assert_allclose(extras["sad"], sad, rtol=1e-6)
+  np.testing.assert_allclose(terms["intent"],
+                             np.exp(-sad / env.config.reward.intent_scale), rtol=1e-5)

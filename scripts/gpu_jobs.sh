@@ -34,8 +34,10 @@ case "$job" in
           # upstream stages (objects, renders, contact maps, pseudo poses), so an
           # experiment leaves runs/gpu's checkpoints alone
     run=${RUN:-runs/gpu}
-    [ -d runs/gpu ] || { echo "gpu_jobs.sh train: carry runs/gpu (scripts/gpu_prepare.sh)" >&2; exit 2; }
+    # A run folder that travelled (or survived on a warm machine) is used as it
+    # is; only a new one needs runs/gpu to copy the upstream stages from.
     if [ ! -d "$run" ]; then
+      [ -d runs/gpu ] || { echo "gpu_jobs.sh train: carry runs/gpu or $run (scripts/gpu_prepare.sh)" >&2; exit 2; }
       mkdir -p "$run"
       for f in runs/gpu/*; do
         case "$(basename "$f")" in train|eval) ;; *) cp -r "$f" "$run/" ;; esac

@@ -13,7 +13,9 @@ training success rate), `train/policy/policy.json` (device, steps) and
 `minutes_to_gsr*` is wall time from the start of training (compile included,
 summed over resumed segments) until the training-episode success rate (the
 env's 20-step rule) first reaches 90 / 95 %; null when it never did.
-Other keys already in the JSON (e.g. `bench`, from train/bench.py) are kept.
+The JSON's `bench` key (train/bench.py's) is kept; every other key is
+rewritten for this run, so hand-added ones (the `evaluations` list of earlier
+budgets, `minutes_to_gsr_note`) are the writer's to add again.
 """
 
 from __future__ import annotations

@@ -154,3 +154,81 @@ def test_mass_properties_match_mujoco_exact_mesh_inertia(cfg):
   np.testing.assert_allclose(model.body_ipos[1], props["com"], atol=1e-6)
   np.testing.assert_allclose(np.sort(model.body_inertia[1]),
                              np.linalg.eigvalsh(props["inertia"].astype(np.float64)), rtol=1e-3)
+
+
+def _frustum_on_block(taper: float = 0.5) -> np.ndarray:
+  """Vertices of a 10 x 10 x 10 cm block with a 10 cm frustum on top whose top
+  face is `taper` of the block's width: one convex piece whose box is loose."""
+  lo = np.array([[x, y, 0.0] for x in (-0.05, 0.05) for y in (-0.05, 0.05)])
+  mid = lo + [0, 0, 0.1]
+  top = np.array([[x * taper, y * taper, 0.2] for x, y, _ in lo])
+  return np.concatenate([lo, mid, top])
+
+
+def test_clip_convex_halves_a_cube_exactly():
+  cube = trimesh.creation.box(extents=(0.1, 0.2, 0.3)).vertices
+  below, above = coll.clip_convex(cube, np.array([0.0, 0.0, 1.0]), 0.05)
+  for part, (zlo, zhi) in ((below, (-0.15, 0.05)), (above, (0.05, 0.15))):
+    assert np.isclose(part[:, 2].min(), zlo) and np.isclose(part[:, 2].max(), zhi)
+    assert np.isclose(trimesh.convex.convex_hull(part).volume, 0.1 * 0.2 * (zhi - zlo))
+
+
+def test_best_box_cut_finds_the_taper_and_a_cylinder_has_none():
+  saved, below, above = coll.best_box_cut(_frustum_on_block())
+  whole = 0.1 * 0.1 * 0.2
+  # Reference: a horizontal cut at height c in the frustum (c >= 0.1 m) leaves
+  # boxes 0.1 x 0.1 x c and w(c)^2 x (0.2 - c), w shrinking from 0.1 to 0.05 m.
+  c = np.linspace(0.1, 0.2, 2001)
+  width = 0.1 - 0.05 * (c - 0.1) / 0.1
+  best_saving = whole - np.min(0.01 * c + width ** 2 * (0.2 - c))
+  cut_height = c[np.argmin(0.01 * c + width ** 2 * (0.2 - c))]
+  assert 0.95 * best_saving <= saved <= best_saving + 1e-9
+  assert abs(min(below[:, 2].max(), above[:, 2].max()) - cut_height) < 0.0125  # one grid step
+  # Halves cover the piece: every vertex is in one of them.
+  both = np.concatenate([below, above])
+  assert all(np.min(np.linalg.norm(both - v, axis=1)) < 1e-9 for v in _frustum_on_block())
+  cylinder = trimesh.creation.cylinder(radius=0.04, height=0.2, sections=32).vertices
+  saved, _, _ = coll.best_box_cut(cylinder)
+  # A chord cut off a round prism saves a little (a half-radius cut: 3.4 % of
+  # its box, analytically), under the 5 % a split needs.
+  assert 0 < saved < 0.05 * 0.08 * 0.08 * 0.2
+
+
+def test_split_loose_pieces_respects_gain_and_budget():
+  block = [_frustum_on_block()]
+  assert len(coll.split_loose_pieces(block, 8, 0.0)) == 1  # off
+  assert len(coll.split_loose_pieces(block, 1, 0.05)) == 1  # no room
+  split = coll.split_loose_pieces(block, 8, 0.05)
+  assert 2 <= len(split) <= 8
+  vol = lambda ps: sum(float(np.prod(2 * coll.oriented_box(p)[2])) for p in ps)
+  assert vol(split) < 0.9 * vol(block)
+  # Each accepted cut saved >= 5 %: fewer cuts with a higher bar.
+  assert len(coll.split_loose_pieces(block, 8, 0.3)) <= len(split)
+  cylinder = [trimesh.creation.cylinder(radius=0.04, height=0.2, sections=32).vertices]
+  assert len(coll.split_loose_pieces(cylinder, 8, 0.05)) == 1
+
+
+def test_build_collision_splits_only_when_asked(cfg):
+  mesh = trimesh.convex.convex_hull(_frustum_on_block(0.3))
+  off, _ = coll.build_collision(mesh, None, dict_cfg(cfg, method="hull"), cfg.mass)
+  on, _ = coll.build_collision(mesh, None, dict_cfg(cfg, method="hull", split_min_gain=0.05),
+                               cfg.mass)
+  assert (off["piece_nverts"] > 0).sum() == 1
+  assert 2 <= (on["piece_nverts"] > 0).sum() <= cfg.collision.max_pieces
+  box_vol = lambda a: float(np.prod(2 * a["box_half"][a["piece_nverts"] > 0], axis=1).sum())
+  assert box_vol(on) < 0.9 * box_vol(off)
+  assert on["mass"] == off["mass"]  # mass comes from the mesh, not the pieces
+
+
+def test_split_setting_off_leaves_record_and_cache_keys_alone(cfg):
+  from second_grasp_jax.config import apply_overrides
+  on = apply_overrides(cfg, {"collision.split_min_gain": 0.05})
+  assert "split_min_gain" not in dataset._collision_key(cfg)  # pylint: disable=protected-access
+  assert dataset._collision_key(on)["split_min_gain"] == 0.05  # pylint: disable=protected-access
+  mesh = trimesh.creation.box()
+  assert coll._cache_key(mesh, cfg.collision) == coll._cache_key(mesh, on.collision)  # pylint: disable=protected-access
+
+
+def dict_cfg(cfg, **collision):
+  from second_grasp_jax.config import apply_overrides
+  return apply_overrides(cfg, {f"collision.{k}": v for k, v in collision.items()}).collision

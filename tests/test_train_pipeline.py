@@ -136,6 +136,22 @@ def test_imported_mesh_folder_enters_the_fingerprint(tmp_path):
   assert pipeline.fingerprints(cfg)["objects"] != fp1
 
 
+def test_box_split_enters_the_objects_fingerprint_only_when_on(monkeypatch, tmp_path):
+  off = config.load("cpu-smoke")
+  on = config.load("cpu-smoke", ["objects.collision_split_min_gain=0.05"])
+  assert "collision_split_min_gain" not in pipeline.stage_inputs("objects", off)
+  assert pipeline.fingerprints(on)["objects"] != pipeline.fingerprints(off)["objects"]
+  # The setting reaches the objects stage's own config.
+  from second_grasp_jax import objects
+  seen = {}
+  monkeypatch.setattr(objects, "make_dataset",
+                      lambda *a, config_overrides=None, **k: seen.update(config_overrides))
+  ctx = pipeline.Context(cfg=on, run_dir=tmp_path, dirs={"objects": tmp_path / "objects"},
+                         fingerprints={})
+  pipeline._objects(ctx)  # pylint: disable=protected-access
+  assert seen == {"collision.split_min_gain": 0.05}
+
+
 def test_select_contact_points_swaps_the_point_set(tmp_path):
   path = tmp_path / "contact_maps.npz"
   valid = np.array([[1, 0, 0]], bool)

@@ -59,6 +59,9 @@ def _base() -> dict[str, Any]:
           "import_scale": 0.0,  # 0: keep the importer's default scaling
           "import_split": "test_unseen",  # split recorded for imported meshes
           "workers": 1,  # processes for make_dataset (CoACD dominates)
+          # The objects stage's collision.split_min_gain: cut a piece's box when
+          # one plane saves this share of the object's box volume (0: off).
+          "collision_split_min_gain": 0.0,
       },
       "render": _stage_default("render"),
       "contact": _stage_default("contact"),

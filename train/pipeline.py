@@ -58,7 +58,10 @@ def _dir_digest(path: str) -> list[list[str]]:
 def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   """The config section (and extra inputs) a stage's fingerprint covers."""
   if stage == "objects":
-    d = {k: v for k, v in cfg.objects.to_dict().items() if k != "workers"}
+    # An option at its "off" default is left out, so runs made before it
+    # keep their fingerprints.
+    d = {k: v for k, v in cfg.objects.to_dict().items()
+         if k != "workers" and not (k == "collision_split_min_gain" and not v)}
     if cfg.objects.import_dir:
       d["import_files"] = _dir_digest(cfg.objects.import_dir)
     return d
@@ -177,12 +180,14 @@ def _objects(ctx: Context) -> None:
   from second_grasp_jax import objects
   c = ctx.cfg.objects
   out = ctx.dirs["objects"]
+  overrides = {"collision.split_min_gain": c.collision_split_min_gain}
   if c.import_dir:
     objects.import_meshes(c.import_dir, out, scale=c.import_scale or None,
-                          seed=c.seed, split=c.import_split)
+                          seed=c.seed, split=c.import_split, config_overrides=overrides)
   else:
     objects.make_dataset(out, c.n_per_category, c.seed,
-                         categories=list(c.categories) or None, workers=c.workers)
+                         categories=list(c.categories) or None, workers=c.workers,
+                         config_overrides=overrides)
 
 
 def _render(ctx: Context) -> None:

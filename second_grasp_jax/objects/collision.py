@@ -8,8 +8,12 @@ Mass, centre of mass and inertia come from the watertight mesh and a density.
 
 DexGraspNet meshes ship their CoACD pieces: those are used directly
 ("source_pieces"). More pieces than `max_pieces` are merged greedily, the pair
-adding the least hull volume first. Flat pieces get a box half-size of at least
-`min_box_half`.
+adding the least hull volume first. Fewer pieces than `max_pieces` leave room to
+split the loosest ones: a piece whose box is much larger than the piece (a
+tapered kettle body, a bottle's shoulder) is cut by the plane, normal to one of
+its box axes, that most reduces the two halves' box volume, as long as a cut
+saves at least `split_min_gain` of the object's total box volume. Flat pieces
+get a box half-size of at least `min_box_half`.
 
 `collision.npz` (P = config `max_pieces`, V = `max_piece_verts`, padded):
   piece_verts (P, V, 3) float32, piece_nverts (P,) int32 (0 = padding),
@@ -164,7 +168,9 @@ def _cache_key(mesh: trimesh.Trimesh, cfg: ConfigDict) -> str:
   h = hashlib.sha256()
   h.update(np.ascontiguousarray(mesh.vertices, np.float64).tobytes())
   h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
-  settings = {k: v for k, v in cfg.to_dict().items() if k != "cache_dir"}
+  # Only what CoACD sees: the cache outlives changes of the later steps.
+  settings = {k: v for k, v in cfg.to_dict().items()
+              if k not in ("cache_dir", "split_min_gain")}
   h.update(json.dumps(settings, sort_keys=True).encode())
   return h.hexdigest()[:32]
 
@@ -241,6 +247,110 @@ def _merge_extra(pieces: list[np.ndarray], max_pieces: int) -> list[np.ndarray]:
   return [pieces[i] for i in sorted(alive)]
 
 
+def _box_volume(points: np.ndarray) -> float:
+  return float(np.prod(2.0 * oriented_box(points)[2]))
+
+
+def clip_convex(points: np.ndarray, normal: np.ndarray, offset: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+  """The two halves of a convex piece cut by the plane `normal . x = offset`.
+
+  Args:
+    points: `(N, 3)` points whose convex hull is the piece.
+    normal: `(3,)` unit normal. offset: the plane's offset along it.
+
+  Returns:
+    (below, above): `(Nb, 3)` and `(Na, 3)` points whose hulls are the parts of
+    the piece with `normal . x <= offset` and `>= offset` (each holds the
+    hull edges' crossings of the plane).
+  """
+  verts = hull_vertices(points)
+  d = verts @ normal - offset
+  try:
+    simplices = ConvexHull(verts).simplices
+  except (QhullError, ValueError):
+    return verts[d <= 0], verts[d >= 0]
+  edges = np.unique(np.sort(np.concatenate(
+      [simplices[:, [0, 1]], simplices[:, [1, 2]], simplices[:, [2, 0]]]), axis=1), axis=0)
+  da, db = d[edges[:, 0]], d[edges[:, 1]]
+  cross = da * db < 0
+  a, b = verts[edges[cross, 0]], verts[edges[cross, 1]]
+  t = (da[cross] / (da[cross] - db[cross]))[:, None]
+  on_plane = a + t * (b - a)
+  return (np.concatenate([verts[d <= 0], on_plane]),
+          np.concatenate([verts[d >= 0], on_plane]))
+
+
+def best_box_cut(points: np.ndarray, n_cuts: int = 15
+                 ) -> tuple[float, np.ndarray, np.ndarray]:
+  """The cut of a convex piece that most reduces its box volume.
+
+  Tries `n_cuts` evenly spaced planes normal to each axis of the piece's
+  oriented box, ranking them by the halves' boxes in that box's frame (cheap,
+  and an upper bound on their oriented boxes); the best is then measured with
+  the halves' own oriented boxes.
+
+  Returns:
+    (saved, below, above): the box volume saved (m^3; the piece's box minus the
+    two halves' oriented boxes, -inf when no plane cuts the piece) and the
+    halves' points.
+  """
+  verts = hull_vertices(points)
+  _, quat, half = oriented_box(verts)
+  w, x, y, z = quat
+  rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+  frame_volume = lambda pts: float(np.prod(np.ptp(pts @ rot, axis=0)))
+  best, best_volume = None, np.inf
+  for axis in rot.T:
+    proj = verts @ axis
+    for off in np.linspace(proj.min(), proj.max(), n_cuts + 2)[1:-1]:
+      below, above = clip_convex(verts, axis, float(off))
+      if len(below) < 4 or len(above) < 4:
+        continue
+      volume = frame_volume(below) + frame_volume(above)
+      if volume < best_volume:
+        best, best_volume = (below, above), volume
+  if best is None:
+    return -np.inf, verts, verts
+  saved = float(np.prod(2.0 * half)) - _box_volume(best[0]) - _box_volume(best[1])
+  return saved, best[0], best[1]
+
+
+def split_loose_pieces(pieces: list[np.ndarray], max_pieces: int, min_gain: float
+                       ) -> list[np.ndarray]:
+  """Splits the pieces whose boxes fit them worst while there is room.
+
+  MJX collides with each piece's box, so a box much larger than its piece (a
+  kettle body tapering to its lid boxed as one full-height brick) is a solid
+  the hand cannot close around. Each step applies the single best cut over
+  all pieces (`best_box_cut`) if it saves at least `min_gain` of the total box
+  volume, until `max_pieces` pieces or no such cut remain.
+
+  Args:
+    pieces: convex pieces, `(Vi, 3)` each.
+    max_pieces: the piece budget. min_gain: the fraction of the object's total
+      box volume a cut must save (0 or less: no splitting).
+
+  Returns:
+    the pieces (`(Vj, 3)` each), at most `max(max_pieces, len(pieces))`.
+  """
+  pieces = [hull_vertices(p) for p in pieces]
+  if min_gain <= 0:
+    return pieces
+  cuts = [best_box_cut(p) for p in pieces]
+  while len(pieces) < max_pieces:
+    total = sum(_box_volume(p) for p in pieces)
+    i = int(np.argmax([c[0] for c in cuts]))
+    saved, below, above = cuts[i]
+    if not saved >= min_gain * total:
+      break
+    pieces[i:i + 1] = [hull_vertices(below), hull_vertices(above)]
+    cuts[i:i + 1] = [best_box_cut(pieces[i]), best_box_cut(pieces[i + 1])]
+  return pieces
+
+
 def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: ConfigDict,
                     mass_cfg: ConfigDict, cache_dir: pathlib.Path | None = None,
                     name: str = "mesh", pieces: list[np.ndarray] | None = None
@@ -264,6 +374,7 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
   else:
     pieces, method = convex_pieces(mesh, face_part, cfg, cache_dir, name)
   pieces = _merge_extra(pieces, cfg.max_pieces)
+  pieces = split_loose_pieces(pieces, cfg.max_pieces, cfg.get("split_min_gain", 0.0) or 0.0)
   p_max, v_max = cfg.max_pieces, cfg.max_piece_verts
   piece_verts = np.zeros((p_max, v_max, 3), np.float32)
   piece_nverts = np.zeros((p_max,), np.int32)

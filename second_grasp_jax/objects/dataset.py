@@ -53,6 +53,10 @@ def default_config() -> ConfigDict:
           resolution=1000, mcts_nodes=10, mcts_iterations=40, mcts_max_depth=2,
           seed=0,
           min_box_half=0.0005,  # m: flat pieces get at least this box half-size
+          # Split a piece's box when one plane cut saves at least this share of
+          # the object's total box volume (collision.split_loose_pieces); 0: off.
+          # Off keeps the datasets made before it byte for byte.
+          split_min_gain=0.0,
           cache_dir="",  # CoACD cache; "" = <out>/.cache/coacd (share one across runs)
       ),
       mass=dict(density=500.0, min_mass=0.02, max_mass=1.5),  # kg/m^3, kg
@@ -78,8 +82,10 @@ def _cfg(overrides) -> ConfigDict:
 
 
 def _collision_key(cfg: ConfigDict) -> dict:
-  """The collision settings that change the output (not where the cache lives)."""
-  return {k: v for k, v in cfg.collision.to_dict().items() if k != "cache_dir"}
+  """The collision settings that change the output (not where the cache lives;
+  the box split only when on, so records made before it stay valid)."""
+  return {k: v for k, v in cfg.collision.to_dict().items()
+          if k != "cache_dir" and not (k == "split_min_gain" and not v)}
 
 
 # --------------------------------------------------------------------------- files

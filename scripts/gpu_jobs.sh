@@ -55,5 +55,14 @@ case "$job" in
              -o -path train/previous -prune -o -type f -print
            echo "$newest"; echo "${newest%.json}.npz"; } > /tmp/train_files \
       && tar czf "$OUT/train_state.tgz" -T /tmp/train_files ) || true ;;
+  eval)  # RUN=runs/NAME: evaluates RUN/train/policy with RUN's saved train config
+          # (extra --set args, e.g. eval.categories), without the pipeline's
+          # stage checks: for a run folder whose objects were edited for a
+          # diagnosis (scripts/split_proxies.py)
+    run=${RUN:?RUN=runs/NAME}
+    log "eval in $run"; timeout "${EVAL_S:-480}" python3 -m second_grasp_jax.cli eval \
+      --config "$run/train/config.json" --run-dir "$run" "$@" 2>&1 | tr '\r' '\n' \
+      | grep -v '^Module\|solver iterations\|warn_overflow' | tail -30
+    cp "$run"/eval/eval.json "$run"/eval/eval.md "$OUT/" 2>/dev/null || true ;;
   *) echo "unknown job $job" >&2; exit 2 ;;
 esac

@@ -25,30 +25,19 @@ from second_grasp_jax.objects import collision as coll
 
 def split_file(path: pathlib.Path, min_gain: float, min_box_half: float = 0.0005
                ) -> tuple[int, int, float]:
-  """Rewrites one collision.npz; returns (pieces before, after, box volume ratio)."""
+  """Rewrites one collision.npz; returns (pieces before, after, box volume ratio).
+
+  `min_box_half` is the objects stage's default (collision.min_box_half).
+  """
   z = io.read_npz(path)
-  nverts = z["piece_nverts"]
   p_max, v_max = z["piece_verts"].shape[:2]
-  pieces = [z["piece_verts"][k, :n].astype(np.float64) for k, n in enumerate(nverts) if n > 0]
+  pieces = [z["piece_verts"][k, :n].astype(np.float64)
+            for k, n in enumerate(z["piece_nverts"]) if n > 0]
   new = coll.split_loose_pieces(pieces, p_max, min_gain)
-  before = sum(coll._box_volume(p) for p in pieces)  # pylint: disable=protected-access
-  arrays = dict(z)
-  arrays["piece_verts"] = np.zeros_like(z["piece_verts"])
-  arrays["piece_nverts"] = np.zeros_like(nverts)
-  arrays["box_center"] = np.zeros_like(z["box_center"])
-  arrays["box_quat"] = np.tile(np.array([1, 0, 0, 0], np.float32), (p_max, 1))
-  arrays["box_half"] = np.zeros_like(z["box_half"])
-  after = 0.0
-  for i, pts in enumerate(new):
-    verts = coll.cap_vertices(pts, v_max)
-    arrays["piece_verts"][i, :len(verts)] = verts
-    arrays["piece_nverts"][i] = len(verts)
-    c, q, h = coll.oriented_box(verts)
-    h = np.maximum(h, min_box_half)
-    arrays["box_center"][i], arrays["box_quat"][i], arrays["box_half"][i] = c, q, h
-    after += float(np.prod(2 * h))
-  io.write_npz(path, **arrays)
-  return len(pieces), len(new), after / before
+  packed = coll.pack_pieces(new, p_max, v_max, min_box_half)
+  io.write_npz(path, **(z | packed))
+  box_volume = lambda a: float(np.prod(2 * a["box_half"][a["piece_nverts"] > 0], axis=1).sum())
+  return len(pieces), len(new), box_volume(packed) / box_volume(z)
 
 
 def main(argv=None) -> int:

@@ -351,6 +351,31 @@ def split_loose_pieces(pieces: list[np.ndarray], max_pieces: int, min_gain: floa
   return pieces
 
 
+def pack_pieces(pieces: list[np.ndarray], max_pieces: int, max_verts: int,
+                min_box_half: float) -> dict[str, np.ndarray]:
+  """The padded piece and box arrays of `collision.npz` (module docstring).
+
+  Args:
+    pieces: at most `max_pieces` convex pieces, `(Vi, 3)` each.
+    max_pieces, max_verts: the padding sizes P and V.
+    min_box_half: the smallest box half-size (m) a flat piece gets.
+  """
+  piece_verts = np.zeros((max_pieces, max_verts, 3), np.float32)
+  piece_nverts = np.zeros((max_pieces,), np.int32)
+  box_center = np.zeros((max_pieces, 3), np.float32)
+  box_quat = np.tile(np.array([1, 0, 0, 0], np.float32), (max_pieces, 1))
+  box_half = np.zeros((max_pieces, 3), np.float32)
+  for i, pts in enumerate(pieces):
+    verts = cap_vertices(pts, max_verts)
+    piece_verts[i, :len(verts)] = verts
+    piece_nverts[i] = len(verts)
+    c, q, h = oriented_box(verts)
+    # A flat piece still gets a proper box (a zero half-size reads as padding).
+    box_center[i], box_quat[i], box_half[i] = c, q, np.maximum(h, min_box_half)
+  return dict(piece_verts=piece_verts, piece_nverts=piece_nverts, box_center=box_center,
+              box_quat=box_quat, box_half=box_half)
+
+
 def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: ConfigDict,
                     mass_cfg: ConfigDict, cache_dir: pathlib.Path | None = None,
                     name: str = "mesh", pieces: list[np.ndarray] | None = None
@@ -375,20 +400,6 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
     pieces, method = convex_pieces(mesh, face_part, cfg, cache_dir, name)
   pieces = _merge_extra(pieces, cfg.max_pieces)
   pieces = split_loose_pieces(pieces, cfg.max_pieces, cfg.get("split_min_gain", 0.0) or 0.0)
-  p_max, v_max = cfg.max_pieces, cfg.max_piece_verts
-  piece_verts = np.zeros((p_max, v_max, 3), np.float32)
-  piece_nverts = np.zeros((p_max,), np.int32)
-  box_center = np.zeros((p_max, 3), np.float32)
-  box_quat = np.tile(np.array([1, 0, 0, 0], np.float32), (p_max, 1))
-  box_half = np.zeros((p_max, 3), np.float32)
-  for i, pts in enumerate(pieces):
-    verts = cap_vertices(pts, v_max)
-    piece_verts[i, :len(verts)] = verts
-    piece_nverts[i] = len(verts)
-    c, q, h = oriented_box(verts)
-    # A flat piece still gets a proper box (a zero half-size reads as padding).
-    box_center[i], box_quat[i], box_half[i] = c, q, np.maximum(h, cfg.min_box_half)
-  arrays = dict(piece_verts=piece_verts, piece_nverts=piece_nverts, box_center=box_center,
-                box_quat=box_quat, box_half=box_half)
+  arrays = pack_pieces(pieces, cfg.max_pieces, cfg.max_piece_verts, cfg.min_box_half)
   arrays.update(mass_properties(mesh, mass_cfg.density, mass_cfg.min_mass, mass_cfg.max_mass))
   return arrays, method

@@ -4,6 +4,7 @@
 #   .wc1 .wc2 .wc3    warp-lang split in three chunks (+ warp.md5 in .wc3)
 #   runs/gpu          the gpu preset's objects, contact maps and pseudo poses,
 #                     trimmed for the transfer (scripts/pack_run.sh)
+#   runs/gpu_cut, runs/gpu_split   the box-split experiment (below)
 # Each step is skipped when its output exists. Takes about 15 minutes on the
 # 2-core box (the pipeline dominates); start it first thing in a session.
 set -euo pipefail
@@ -34,4 +35,26 @@ if [ ! -d runs/gpu ]; then
     --set objects.workers=2 --until ik
   bash scripts/pack_run.sh runs/gpu_full runs/gpu
 fi
-du -sh .whl .wc0 .wc1 .wc2 .wc3 runs/gpu
+# The box-split experiment (docs/gpu.md, "Next: the box split"):
+#   runs/gpu_cut    runs/gpu with the kettles' stored pieces re-cut and the
+#                   24.5-minute policy, for an eval-only test
+#   runs/gpu_split  the preset's stages with objects.collision_split_min_gain=0.05
+if [ ! -d runs/gpu_cut ]; then
+  mkdir -p runs/gpu_cut/train
+  for f in runs/gpu/*; do
+    case "$(basename "$f")" in train|eval) ;; *) cp -r "$f" runs/gpu_cut/ ;; esac
+  done
+  cp -r docs/results/gpu-2026-12-16c/policy runs/gpu_cut/train/
+  cp docs/results/gpu-2026-12-16c/train_config.json runs/gpu_cut/train/config.json
+  $PY scripts/split_proxies.py runs/gpu_cut --categories kettle
+fi
+if [ ! -d runs/gpu_split ]; then
+  mkdir -p runs/gpu_split_full/objects
+  # CoACD results do not depend on the split: reuse them
+  [ -d runs/gpu_full/objects/.cache ] && [ ! -d runs/gpu_split_full/objects/.cache ] \
+    && cp -a runs/gpu_full/objects/.cache runs/gpu_split_full/objects/
+  .venv/bin/second-grasp pipeline --config gpu --run-dir runs/gpu_split_full \
+    --set objects.workers=2 --set objects.collision_split_min_gain=0.05 --until ik
+  bash scripts/pack_run.sh runs/gpu_split_full runs/gpu_split
+fi
+du -sh .whl .wc0 .wc1 .wc2 .wc3 runs/gpu runs/gpu_cut runs/gpu_split

@@ -175,3 +175,36 @@ def test_eval_batch_is_capped_on_the_cpu_only(capsys):
   assert evaluate.eval_batch(8, "cpu") == 8
   assert evaluate.eval_batch(64, "cpu") == evaluate.CPU_MAX_EVAL_ENVS
   assert "lowered" in capsys.readouterr().err
+
+
+def test_intent_rows_pool_by_category_and_part():
+  from second_grasp_jax.train import config as train_config
+  from second_grasp_jax.train import evaluate
+  cfg = train_config.load("cpu-smoke")
+  thr = cfg.eval.isr_threshold
+  # mug 0 and mug 1: body / handle; bottle 2: neck / "neck 2"; 2 episodes each.
+  obj = np.array([0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2])
+  intent = np.array([0, 0, 1, 1, 0, 0, 1, 1, 0, 0, 1, 1])
+  touched = np.array([1, 1, 0, 1, 1, 0, 0, 0, 1, 1, 1, 0], bool)
+  success = np.array([1, 1, 1, 1, 1, 1, 1, 0, 1, 1, 1, 1], bool)
+  sad = np.array([.01, .01, .05, .02, .01, .09, .08, .01, .01, np.nan, .03, .02])
+  rec = {"object_index": obj, "intent_index": intent, "touched": touched,
+         "success": success, "sad": sad, "success_latched": success,
+         "joints": np.zeros((12, 2)), "seed": np.zeros(12, int)}
+  cats = {0: "mug", 1: "mug", 2: "bottle"}
+  names = {(0, 0): "body", (0, 1): "handle", (1, 0): "body", (1, 1): "handle",
+           (2, 0): "neck", (2, 1): "neck 2"}
+  parts = evaluate.breakdown(rec, cfg, cats, names)["intent_parts"]
+  assert set(parts) == {"mug:body", "mug:handle", "bottle:neck"}
+  handle = parts["mug:handle"]  # episodes 2, 3, 6, 7
+  assert handle["episodes"] == 4
+  assert handle["touched_requested_part"]["value"] == pytest.approx(1 / 4)
+  # ISR: success and SAD < threshold; episode 7 has SAD 0.01 but failed.
+  assert handle["isr"] == pytest.approx(np.mean([.05 < thr, .02 < thr, .08 < thr, False]))
+  assert handle["gsr"] == pytest.approx(3 / 4)
+  neck = parts["bottle:neck"]  # "neck 2" pools with "neck"; a nan SAD is no hit
+  assert neck["episodes"] == 4 and neck["isr"] == pytest.approx(3 / 4)
+  md = evaluate.markdown_table({"splits": {"train": {
+      "overall": evaluate.summarize_records(rec, cfg), "per_category": {},
+      "intents": {}, "intent_parts": parts}}})
+  assert "| mug:handle | 4 | 25.0 [" in md

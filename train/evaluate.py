@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import pathlib
+import re
 from typing import Any, Callable, Mapping
 
 import jax
@@ -235,7 +236,7 @@ def breakdown(rec: Mapping[str, np.ndarray], cfg,
               categories: Mapping[int, str] | None,
               intents: Mapping[tuple[int, int], str] | None) -> dict[str, Any]:
   """Per-category metrics, and per-intent 'touched the requested part' rates."""
-  out: dict[str, Any] = {"per_category": {}, "intents": {}}
+  out: dict[str, Any] = {"per_category": {}, "intents": {}, "intent_parts": {}}
   obj = rec["object_index"]
   cat = np.array([(categories or {}).get(int(i), "unknown") for i in obj])
   for c in sorted(set(cat.tolist())):
@@ -259,6 +260,42 @@ def breakdown(rec: Mapping[str, np.ndarray], cfg,
                                          k, n, cfg.eval.confidence))},
           "gsr": float(rec["success"][m].mean()) if n else math.nan,
       }
+  out["intent_parts"] = intent_parts(rec, cat, out["intents"], cfg)
+  return out
+
+
+def intent_parts(rec: Mapping[str, np.ndarray], cat: np.ndarray,
+                 intents: Mapping[str, Mapping[str, Any]], cfg) -> dict[str, Any]:
+  """The intent rows pooled by category and requested part ("mug:handle").
+
+  A part numbered by the proposer ("neck 2") pools with its base name. ISR is
+  the run's rule (success and SAD < eval.isr_threshold) over those episodes.
+
+  Args:
+    rec: per-episode arrays (object_index, intent_index, touched, success, sad).
+    cat: `(E,)` category of each episode.
+    intents: `breakdown`'s per-(object, intent) rows.
+  """
+  groups: dict[str, np.ndarray] = {}
+  for row in intents.values():
+    part = re.sub(r" \d+$", "", str(row["part"]))
+    m = (rec["object_index"] == row["object_index"]) & (rec["intent_index"] == row["intent_index"])
+    key = f"{cat[m][0]}:{part}" if m.any() else part
+    groups[key] = groups.get(key, np.zeros_like(m)) | m
+  out = {}
+  for key in sorted(groups):
+    m = groups[key]
+    n, k = int(m.sum()), int(rec["touched"][m].sum())
+    sad = np.asarray(rec["sad"][m], np.float64)
+    hit = rec["success"][m] & np.isfinite(sad) & (sad < cfg.eval.isr_threshold)
+    out[key] = {
+        "episodes": n,
+        "touched_requested_part": {"value": k / n if n else math.nan,
+                                   "ci": list(metrics_lib.wilson_interval(
+                                       k, n, cfg.eval.confidence))},
+        "isr": float(hit.mean()) if n else math.nan,
+        "gsr": float(rec["success"][m].mean()) if n else math.nan,
+    }
   return out
 
 
@@ -317,6 +354,14 @@ def markdown_table(report: Mapping[str, Any]) -> str:
       for c, cs in s["per_category"].items():
         lines.append(row(c, cs))
       lines += _outcome_table(split, {"all": s["overall"], **s["per_category"]})
+    if s.get("intent_parts"):
+      lines += [f"\n## {split}: requested parts (objects with several intents, pooled)\n\n",
+                "| category:part | episodes | touched requested part % | ISR % | GSR % |\n"
+                "|---|---|---|---|---|\n"]
+      for name, it in s["intent_parts"].items():
+        lines.append(f"| {name} | {it['episodes']} | "
+                     f"{_fmt_rate(it['touched_requested_part'])} | "
+                     f"{100 * it['isr']:.1f} | {100 * it['gsr']:.1f} |\n")
     if s["intents"]:
       lines += [f"\n## {split}: intent-conditioned (objects with several intents)\n\n",
                 "| object:intent | episodes | touched requested part % | GSR |\n"

@@ -330,6 +330,22 @@ def _outcome_table(split: str, groups: Mapping[str, Mapping[str, Any]]) -> list[
   return lines
 
 
+def _intent_table(title: str, key: str, rows: Mapping[str, Mapping[str, Any]],
+                  with_isr: bool) -> list[str]:
+  """A touched-the-requested-part table (nothing when there are no rows)."""
+  if not rows:
+    return []
+  isr_head, isr_rule = (" ISR % |", "---|") if with_isr else ("", "")
+  lines = [f"\n## {title}\n\n",
+           f"| {key} | episodes | touched requested part % |{isr_head} GSR % |\n",
+           f"|---|---|---|{isr_rule}---|\n"]
+  for name, it in rows.items():
+    isr = f" {100 * it['isr']:.1f} |" if with_isr else ""
+    lines.append(f"| {name} | {it['episodes']} | {_fmt_rate(it['touched_requested_part'])} |"
+                 f"{isr} {100 * it['gsr']:.1f} |\n")
+  return lines
+
+
 def markdown_table(report: Mapping[str, Any]) -> str:
   """The eval.md text: one row per split, then per-category and intent rows."""
   head = ("| split | episodes | GSR % (20-step) | GSR % (latched) | mSAD cm | ISR % "
@@ -354,22 +370,10 @@ def markdown_table(report: Mapping[str, Any]) -> str:
       for c, cs in s["per_category"].items():
         lines.append(row(c, cs))
       lines += _outcome_table(split, {"all": s["overall"], **s["per_category"]})
-    if s.get("intent_parts"):
-      lines += [f"\n## {split}: requested parts (objects with several intents, pooled)\n\n",
-                "| category:part | episodes | touched requested part % | ISR % | GSR % |\n"
-                "|---|---|---|---|---|\n"]
-      for name, it in s["intent_parts"].items():
-        lines.append(f"| {name} | {it['episodes']} | "
-                     f"{_fmt_rate(it['touched_requested_part'])} | "
-                     f"{100 * it['isr']:.1f} | {100 * it['gsr']:.1f} |\n")
-    if s["intents"]:
-      lines += [f"\n## {split}: intent-conditioned (objects with several intents)\n\n",
-                "| object:intent | episodes | touched requested part % | GSR |\n"
-                "|---|---|---|---|\n"]
-      for name, it in s["intents"].items():
-        lines.append(f"| {name} | {it['episodes']} | "
-                     f"{_fmt_rate(it['touched_requested_part'])} | "
-                     f"{100 * it['gsr']:.1f} |\n")
+    lines += _intent_table(f"{split}: requested parts (objects with several intents, pooled)",
+                           "category:part", s.get("intent_parts", {}), with_isr=True)
+    lines += _intent_table(f"{split}: intent-conditioned (objects with several intents)",
+                           "object:intent", s["intents"], with_isr=False)
   return "".join(lines)
 
 

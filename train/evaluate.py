@@ -232,6 +232,13 @@ def summarize_records(rec: Mapping[str, np.ndarray], cfg) -> dict[str, Any]:
   return out
 
 
+def _touched_rate(touched: np.ndarray, cfg) -> dict[str, Any]:
+  """{"value", "ci"}: the share of episodes that touched the requested part."""
+  k, n = int(np.sum(touched)), int(np.size(touched))
+  return {"value": k / n if n else math.nan,
+          "ci": list(metrics_lib.wilson_interval(k, n, cfg.eval.confidence))}
+
+
 def breakdown(rec: Mapping[str, np.ndarray], cfg,
               categories: Mapping[int, str] | None,
               intents: Mapping[tuple[int, int], str] | None) -> dict[str, Any]:
@@ -242,7 +249,9 @@ def breakdown(rec: Mapping[str, np.ndarray], cfg,
   for c in sorted(set(cat.tolist())):
     m = cat == c
     out["per_category"][c] = summarize_records({k: v[m] for k, v in rec.items()}, cfg)
-  # Intent-conditioned: objects with several intents, each evaluated on its own.
+  # Intent-conditioned: objects with several intents, each evaluated on its own;
+  # the same episodes pooled by category and part ("neck 2" pools with "neck").
+  part_masks: dict[str, np.ndarray] = {}
   for o in sorted(set(obj.tolist())):
     mo = obj == o
     its = sorted(set(rec["intent_index"][mo].tolist()))
@@ -251,48 +260,34 @@ def breakdown(rec: Mapping[str, np.ndarray], cfg,
     for it in its:
       m = mo & (rec["intent_index"] == it)
       name = (intents or {}).get((o, it), f"intent{it}")
-      touched = rec["touched"][m]
-      k, n = int(touched.sum()), int(m.sum())
+      n = int(m.sum())
       out["intents"][f"{o}:{name}"] = {
           "object_index": o, "intent_index": it, "part": name, "episodes": n,
-          "touched_requested_part": {"value": k / n if n else math.nan,
-                                     "ci": list(metrics_lib.wilson_interval(
-                                         k, n, cfg.eval.confidence))},
+          "touched_requested_part": _touched_rate(rec["touched"][m], cfg),
           "gsr": float(rec["success"][m].mean()) if n else math.nan,
       }
-  out["intent_parts"] = intent_parts(rec, cat, out["intents"], cfg)
+      key = f"{cat[mo][0]}:" + re.sub(r" \d+$", "", str(name))
+      part_masks[key] = part_masks.get(key, np.zeros_like(m)) | m
+  out["intent_parts"] = intent_parts(rec, part_masks, cfg)
   return out
 
 
-def intent_parts(rec: Mapping[str, np.ndarray], cat: np.ndarray,
-                 intents: Mapping[str, Mapping[str, Any]], cfg) -> dict[str, Any]:
-  """The intent rows pooled by category and requested part ("mug:handle").
-
-  A part numbered by the proposer ("neck 2") pools with its base name. ISR is
-  the run's rule (success and SAD < eval.isr_threshold) over those episodes.
+def intent_parts(rec: Mapping[str, np.ndarray], part_masks: Mapping[str, np.ndarray],
+                 cfg) -> dict[str, Any]:
+  """Touched rate, ISR and GSR of each pooled group of intent episodes.
 
   Args:
-    rec: per-episode arrays (object_index, intent_index, touched, success, sad).
-    cat: `(E,)` category of each episode.
-    intents: `breakdown`'s per-(object, intent) rows.
+    rec: per-episode arrays (touched, success, sad; `(E,)` each).
+    part_masks: "category:part" -> `(E,)` bool episodes of that requested part.
   """
-  groups: dict[str, np.ndarray] = {}
-  for row in intents.values():
-    part = re.sub(r" \d+$", "", str(row["part"]))
-    m = (rec["object_index"] == row["object_index"]) & (rec["intent_index"] == row["intent_index"])
-    key = f"{cat[m][0]}:{part}" if m.any() else part
-    groups[key] = groups.get(key, np.zeros_like(m)) | m
   out = {}
-  for key in sorted(groups):
-    m = groups[key]
-    n, k = int(m.sum()), int(rec["touched"][m].sum())
-    sad = np.asarray(rec["sad"][m], np.float64)
-    hit = rec["success"][m] & np.isfinite(sad) & (sad < cfg.eval.isr_threshold)
+  for key in sorted(part_masks):
+    m = part_masks[key]
+    n = int(m.sum())
+    hit = metrics_lib.intent_hits(rec["success"][m], rec["sad"][m], cfg.eval.isr_threshold)
     out[key] = {
         "episodes": n,
-        "touched_requested_part": {"value": k / n if n else math.nan,
-                                   "ci": list(metrics_lib.wilson_interval(
-                                       k, n, cfg.eval.confidence))},
+        "touched_requested_part": _touched_rate(rec["touched"][m], cfg),
         "isr": float(hit.mean()) if n else math.nan,
         "gsr": float(rec["success"][m].mean()) if n else math.nan,
     }

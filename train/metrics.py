@@ -148,6 +148,13 @@ def _rate(flags: np.ndarray, confidence: float) -> dict[str, Any]:
           "n": n}
 
 
+def intent_hits(success: np.ndarray, sad: np.ndarray, isr_threshold: float) -> np.ndarray:
+  """`(E,)` bool: the episodes ISR counts (success and a SAD under the threshold;
+  a nan SAD never counts)."""
+  sad = np.asarray(sad, np.float64)
+  return np.asarray(success, bool) & np.isfinite(sad) & (sad < isr_threshold)
+
+
 def summarize(success: np.ndarray, success_latched: np.ndarray, sad: np.ndarray,
               final_joints: np.ndarray, *, isr_threshold: float = 0.04,
               confidence: float = 0.95, bootstrap_samples: int = 2000,
@@ -177,7 +184,7 @@ def summarize(success: np.ndarray, success_latched: np.ndarray, sad: np.ndarray,
       "episodes": int(success.size),
       "gsr": _rate(success, confidence),
       "gsr_latched": _rate(success_latched, confidence),
-      "isr": (_rate(success & np.isfinite(sad) & (sad < isr_threshold), confidence)
+      "isr": (_rate(intent_hits(success, sad, isr_threshold), confidence)
               if has_sad else {"value": math.nan, "ci": [math.nan, math.nan], "n": 0}),
       "msad_cm": {"value": float(msad.mean()) if msad.size else math.nan,
                   "ci": list(t_interval(msad, confidence)), "n": int(msad.size)},

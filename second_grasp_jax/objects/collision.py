@@ -30,6 +30,7 @@ import pathlib
 import numpy as np
 import trimesh
 from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial.transform import Rotation
 
 from second_grasp_jax.config import ConfigDict
 from second_grasp_jax.progress import warn
@@ -297,10 +298,7 @@ def best_box_cut(points: np.ndarray, n_cuts: int = 15
   """
   verts = hull_vertices(points)
   _, quat, half = oriented_box(verts)
-  w, x, y, z = quat
-  rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+  rot = Rotation.from_quat(quat[[1, 2, 3, 0]]).as_matrix()  # box frame -> object
   frame_volume = lambda pts: float(np.prod(np.ptp(pts @ rot, axis=0)))
   best, best_volume = None, np.inf
   for axis in rot.T:
@@ -340,14 +338,15 @@ def split_loose_pieces(pieces: list[np.ndarray], max_pieces: int, min_gain: floa
   if min_gain <= 0:
     return pieces
   cuts = [best_box_cut(p) for p in pieces]
+  total = sum(_box_volume(p) for p in pieces)
   while len(pieces) < max_pieces:
-    total = sum(_box_volume(p) for p in pieces)
     i = int(np.argmax([c[0] for c in cuts]))
     saved, below, above = cuts[i]
     if not saved >= min_gain * total:
       break
     pieces[i:i + 1] = [hull_vertices(below), hull_vertices(above)]
     cuts[i:i + 1] = [best_box_cut(pieces[i]), best_box_cut(pieces[i + 1])]
+    total -= saved
   return pieces
 
 
@@ -399,7 +398,7 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
   else:
     pieces, method = convex_pieces(mesh, face_part, cfg, cache_dir, name)
   pieces = _merge_extra(pieces, cfg.max_pieces)
-  pieces = split_loose_pieces(pieces, cfg.max_pieces, cfg.get("split_min_gain", 0.0) or 0.0)
+  pieces = split_loose_pieces(pieces, cfg.max_pieces, cfg.split_min_gain)
   arrays = pack_pieces(pieces, cfg.max_pieces, cfg.max_piece_verts, cfg.min_box_half)
   arrays.update(mass_properties(mesh, mass_cfg.density, mass_cfg.min_mass, mass_cfg.max_mass))
   return arrays, method

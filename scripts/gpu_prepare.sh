@@ -42,6 +42,7 @@ fi
 #   runs/gpu_cut    runs/gpu with the kettles' stored pieces re-cut and the
 #                   24.5-minute policy, for an eval-only test
 #   runs/gpu_split  the preset's stages with objects.collision_split_min_gain=0.05
+#   runs/gpu_split_ft  the same stages + the 24.5-minute checkpoint in init/
 if [ ! -d runs/gpu_cut ]; then
   mkdir -p runs/gpu_cut/train
   for f in runs/gpu/*; do
@@ -60,4 +61,15 @@ if [ ! -d runs/gpu_split ]; then
     --set objects.workers=2 --set objects.collision_split_min_gain=0.05 --until ik
   bash scripts/pack_run.sh runs/gpu_split_full runs/gpu_split
 fi
-du -sh .whl .wc0 .wc1 .wc2 .wc3 .wc4 runs/gpu runs/gpu_cut runs/gpu_split
+# Fine-tuning on the split objects (train.init_from): runs/gpu_split's stages
+# (no train/) and the 24.5-minute run's full checkpoint (policy, value,
+# normaliser; 4.8 MB), which lives only in runs/gpu_pr on this box.
+ckpt=$(ls runs/gpu_pr/train/checkpoints/step_*.json 2>/dev/null | tail -1 || true)
+if [ ! -d runs/gpu_split_ft ] && [ -n "$ckpt" ]; then
+  mkdir -p runs/gpu_split_ft/init
+  for f in runs/gpu_split/*; do
+    case "$(basename "$f")" in train|eval) ;; *) cp -r "$f" runs/gpu_split_ft/ ;; esac
+  done
+  cp "$ckpt" "${ckpt%.json}.npz" runs/gpu_split_ft/init/
+fi
+du -sh .whl .wc0 .wc1 .wc2 .wc3 .wc4 runs/gpu runs/gpu_cut runs/gpu_split runs/gpu_split_ft 2>/dev/null

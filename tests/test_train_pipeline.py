@@ -152,6 +152,24 @@ def test_box_split_enters_the_objects_fingerprint_only_when_on(monkeypatch, tmp_
   assert seen == {"collision.split_min_gain": 0.05}
 
 
+def test_init_checkpoint_enters_the_train_fingerprint_by_content(tmp_path):
+  ckpts = tmp_path / "checkpoints"
+  ckpts.mkdir()
+  (ckpts / "step_000000000008.json").write_text("{}")
+  (ckpts / "step_000000000008.npz").write_bytes(b"first")
+  off = config.load("cpu-smoke")
+  on = config.load("cpu-smoke", [f"train.init_from={str(tmp_path)!r}"])
+  assert "init_from" not in pipeline.stage_inputs("train", off)["train"]
+  first = pipeline.fingerprints(on)
+  assert first["ik"] == pipeline.fingerprints(off)["ik"]
+  assert first["train"] != pipeline.fingerprints(off)["train"]
+  (ckpts / "step_000000000008.npz").write_bytes(b"other")  # same path, new weights
+  assert pipeline.fingerprints(on)["train"] != first["train"]
+  missing = config.load("cpu-smoke", [f"train.init_from={str(tmp_path / 'none')!r}"])
+  with pytest.raises(FileNotFoundError, match="none"):
+    pipeline.fingerprints(missing)
+
+
 def test_select_contact_points_swaps_the_point_set(tmp_path):
   path = tmp_path / "contact_maps.npz"
   valid = np.array([[1, 0, 0]], bool)

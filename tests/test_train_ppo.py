@@ -120,6 +120,40 @@ def test_only_checkpoints_of_the_same_run_are_resumed(killed_and_resumed):
   assert ppo.resumable_checkpoint(ckpts, "fp", 2 * steps_per_epoch) is None
 
 
+def test_init_from_starts_a_fresh_run_from_another_runs_checkpoint(killed_and_resumed,
+                                                                    tmp_path):
+  cfg, env, out, _, _, _ = killed_and_resumed
+  npz = checkpoint.resolve(out)  # a run folder resolves to its newest checkpoint
+  assert npz == checkpoint.latest(out / "checkpoints")[1]
+  obs_shapes, act = ppo.observation_shapes(env)
+  source = checkpoint.load(npz, ppo.param_template(cfg, obs_shapes, act))
+  tuned_cfg = config.load("cpu-smoke", OVERRIDES + [f"train.init_from={str(out)!r}"])
+  starts = []
+  tuned = ppo.train(env, tuned_cfg, tmp_path, fingerprint="tuned",
+                    policy_params_hook=lambda step, p: starts.append((step, p)))
+  step0, params0 = starts[0]
+  assert step0 == 0  # a run of its own: its step count and schedule start at 0
+  for a, b in zip(jax.tree_util.tree_leaves(source), jax.tree_util.tree_leaves(params0)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  steps_per_epoch, n = ppo.epoch_plan(tuned_cfg)
+  assert tuned.num_steps == n * steps_per_epoch
+  assert checkpoint.list_steps(tmp_path / "checkpoints")[-1] == n * steps_per_epoch
+
+
+def test_init_from_names_a_missing_or_mismatched_checkpoint(killed_and_resumed, tmp_path):
+  cfg, env, out, _, _, _ = killed_and_resumed
+  with pytest.raises(FileNotFoundError, match="no checkpoint"):
+    checkpoint.resolve(tmp_path)
+  with pytest.raises(FileNotFoundError, match="step_"):
+    checkpoint.resolve(out / "config.json")
+  wider = config.load("cpu-smoke", OVERRIDES + [
+      "network.policy_hidden_layer_sizes=(32, 16)", f"train.init_from={str(out)!r}"])
+  obs_shapes, act = ppo.observation_shapes(env)
+  with pytest.raises(ValueError, match="init_from.*shape"):
+    ppo.initial_params(wider, ppo.param_template(wider, obs_shapes, act))
+  assert ppo.initial_params(cfg, ppo.param_template(cfg, obs_shapes, act)) is None
+
+
 def test_brax_kwargs_come_from_the_config_in_one_place():
   cfg = config.load("gpu", ["ppo.num_envs=4096", "network.activation=elu"])
   kw = ppo.brax_kwargs(cfg)

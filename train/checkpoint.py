@@ -107,3 +107,23 @@ def latest(ckpt_dir: io.PathLike) -> tuple[dict[str, Any], pathlib.Path] | None:
 
 def load(npz_path: io.PathLike, template: Any) -> Any:
   return unflatten(template, io.read_npz(npz_path))
+
+
+def resolve(path: io.PathLike) -> pathlib.Path:
+  """The checkpoint `.npz` a path names: the file itself, or the newest complete
+  checkpoint of a `checkpoints/` folder, a run's `train/` folder or a run folder.
+
+  Raises:
+    FileNotFoundError: naming `path` when it holds no checkpoint.
+  """
+  p = pathlib.Path(path)
+  if p.is_file():
+    if p.suffix != ".npz":
+      raise FileNotFoundError(f"{path}: a checkpoint is a step_*.npz file")
+    return p
+  for folder in (p, p / "checkpoints", p / "train" / "checkpoints"):
+    found = latest(folder) if folder.is_dir() else None
+    if found is not None:
+      return found[1]
+  raise FileNotFoundError(f"{path}: no checkpoint (step_*.json + .npz) in it, "
+                          "its checkpoints/ or its train/checkpoints/")

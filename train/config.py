@@ -129,6 +129,11 @@ def _base() -> dict[str, Any]:
           # segments included (0: none). Training stops at the first checkpoint
           # past it and exports that policy; a larger budget resumes the run.
           "max_minutes": 0.0,
+          # Fine-tuning: a fresh run (step 0, its own schedule) whose
+          # parameters (normaliser, policy, value) start from this checkpoint:
+          # a step_*.npz, or the newest one of a checkpoints/, train/ or run
+          # folder (checkpoint.resolve). The networks must match. "" = random init.
+          "init_from": "",
       },
       "eval": {
           "splits": ("train", "test_seen", "test_unseen"),

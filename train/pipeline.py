@@ -55,6 +55,18 @@ def _dir_digest(path: str) -> list[list[str]]:
           for p in sorted(root.rglob("*")) if p.is_file()]
 
 
+def _train_inputs(cfg: cfglib.ConfigDict) -> dict[str, Any]:
+  """cfg.train as the train stage's fingerprint sees it: the starting checkpoint
+  by content (its path may move; a new file there is a new start), and left out
+  when unset so runs made before the option keep their fingerprints."""
+  from second_grasp_jax.train import checkpoint
+  d = {k: v for k, v in cfg.train.to_dict().items()
+       if k not in ("keep_checkpoints", "log_every_steps", "init_from")}
+  if cfg.train.init_from:
+    d["init_sha256"] = io.file_sha256(checkpoint.resolve(cfg.train.init_from))
+  return d
+
+
 def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   """The config section (and extra inputs) a stage's fingerprint covers."""
   if stage == "objects":
@@ -75,8 +87,7 @@ def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   if stage == "train":
     return {k: cfg[k].to_dict() for k in ("env", "guidance", "ppo", "network")} | {
         "seed": cfg.seed, "hand": cfg.hand,
-        "train": {k: v for k, v in cfg.train.to_dict().items()
-                  if k not in ("keep_checkpoints", "log_every_steps")}}
+        "train": _train_inputs(cfg)}
   if stage == "eval":
     return cfg.eval.to_dict() | {"episode_length": cfg.ppo.episode_length}
   raise ValueError(f"unknown stage {stage!r}; stages: {STAGES}")

@@ -287,6 +287,25 @@ def _truncate_jsonl(path: pathlib.Path, max_step: int) -> None:
   io.write_text(path, "".join(line + "\n" for line in keep))
 
 
+def initial_params(cfg: cfglib.ConfigDict, template: Any) -> Any | None:
+  """`train.init_from`'s parameters shaped like `template`, or None when unset.
+
+  Raises:
+    FileNotFoundError / ValueError: naming the checkpoint that is missing or
+      does not fit this config's networks.
+  """
+  if not cfg.train.init_from:
+    return None
+  npz = checkpoint.resolve(cfg.train.init_from)
+  try:
+    params = checkpoint.load(npz, template)
+  except ValueError as e:
+    raise ValueError(f"train.init_from={cfg.train.init_from!r} ({npz}) does not "
+                     f"fit this config's networks: {e}") from None
+  print(f"initialised from {npz}", flush=True)
+  return params
+
+
 def resumable_checkpoint(ckpt_dir: pathlib.Path, fingerprint: str,
                          steps_per_epoch: int):
   """(meta, npz) of the newest checkpoint this run may resume, or None.
@@ -386,6 +405,7 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
   total = steps_per_epoch * n_epochs
 
   restored, offset, prior_time = None, 0, 0.0
+  initial = None  # train.init_from's parameters (a fresh run only)
   found = resumable_checkpoint(ckpt_dir, fingerprint, steps_per_epoch) if resume else None
   if found is not None:
     meta, npz = found
@@ -394,13 +414,15 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
     print(f"resuming from {npz.name} (step {offset})", flush=True)
     _truncate_jsonl(out_dir / "metrics.jsonl", offset)
   else:
+    # Loaded before the folder is set aside, which could move the file away.
+    initial = initial_params(cfg, template)
     _set_aside(out_dir)
 
   epochs_done = offset // steps_per_epoch
   remaining = n_epochs - epochs_done
   log = _RunLog(out_dir, total, offset, prior_time, cfg.train.success_metric)
   git_rev = checkpoint.git_revision()
-  final_params = restored
+  final_params = restored if restored is not None else initial
   # Wall-clock budget over all segments (compile included): training stops at
   # the first checkpoint past it and exports that policy.
   budget_s = 60.0 * float(cfg.train.max_minutes)
@@ -452,7 +474,7 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
           wrap_env_fn=wrap_env_fn,
           progress_fn=progress_fn,
           policy_params_fn=policy_params_fn,
-          restore_params=restored,
+          restore_params=restored if restored is not None else initial,
           training_metrics_steps=log_every,
           **kwargs)
       final_params = params

@@ -44,7 +44,8 @@ case "$job" in
       done
     fi
     log "train in $run"; timeout "${TRAIN_S:-480}" python3 -m second_grasp_jax.cli pipeline --config gpu \
-      --run-dir "$run" "$@" 2>&1 | tr '\r' '\n' | grep -v '^Module' | tail -60
+      --run-dir "$run" "$@" 2>&1 | tr '\r' '\n' \
+      | grep -v '^Module\|solver iterations\|warn_overflow' | tail -60
     cp "$run"/train/metrics.jsonl "$run"/train/curves.png "$run"/eval/eval.json \
       "$run"/eval/eval.md "$OUT/" 2>/dev/null || true
     # The newest checkpoint, the exported policy and the logs come back as one

@@ -138,6 +138,18 @@ def test_init_from_starts_a_fresh_run_from_another_runs_checkpoint(killed_and_re
   steps_per_epoch, n = ppo.epoch_plan(tuned_cfg)
   assert tuned.num_steps == n * steps_per_epoch
   assert checkpoint.list_steps(tmp_path / "checkpoints")[-1] == n * steps_per_epoch
+  import json
+  from second_grasp_jax import io
+  record = {"path": str(npz), "sha256": io.file_sha256(npz)}
+  assert json.loads((tmp_path / "policy" / "policy.json").read_text())["init_from"] == record
+  assert checkpoint.latest(tmp_path / "checkpoints")[0]["init_from"] == record
+  # Rerun: the run's own checkpoint wins over init_from, and keeps the record.
+  again = ppo.train(env, tuned_cfg, tmp_path, fingerprint="tuned")
+  assert again.num_steps == n * steps_per_epoch
+  for a, b in zip(jax.tree_util.tree_leaves(tuned.params),
+                  jax.tree_util.tree_leaves(again.params)):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  assert json.loads((tmp_path / "policy" / "policy.json").read_text())["init_from"] == record
 
 
 def test_init_from_names_a_missing_or_mismatched_checkpoint(killed_and_resumed, tmp_path):
@@ -151,7 +163,7 @@ def test_init_from_names_a_missing_or_mismatched_checkpoint(killed_and_resumed, 
   obs_shapes, act = ppo.observation_shapes(env)
   with pytest.raises(ValueError, match="init_from.*shape"):
     ppo.initial_params(wider, ppo.param_template(wider, obs_shapes, act))
-  assert ppo.initial_params(cfg, ppo.param_template(cfg, obs_shapes, act)) is None
+  assert ppo.initial_params(cfg, ppo.param_template(cfg, obs_shapes, act)) == (None, None)
 
 
 def test_brax_kwargs_come_from_the_config_in_one_place():

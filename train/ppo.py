@@ -287,15 +287,17 @@ def _truncate_jsonl(path: pathlib.Path, max_step: int) -> None:
   io.write_text(path, "".join(line + "\n" for line in keep))
 
 
-def initial_params(cfg: cfglib.ConfigDict, template: Any) -> Any | None:
-  """`train.init_from`'s parameters shaped like `template`, or None when unset.
+def initial_params(cfg: cfglib.ConfigDict, template: Any
+                   ) -> tuple[Any, dict[str, str]] | tuple[None, None]:
+  """`train.init_from`'s parameters shaped like `template` and a provenance
+  record `{"path", "sha256"}` of the checkpoint; (None, None) when unset.
 
   Raises:
     FileNotFoundError / ValueError: naming the checkpoint that is missing or
       does not fit this config's networks.
   """
   if not cfg.train.init_from:
-    return None
+    return None, None
   npz = checkpoint.resolve(cfg.train.init_from)
   try:
     params = checkpoint.load(npz, template)
@@ -303,7 +305,7 @@ def initial_params(cfg: cfglib.ConfigDict, template: Any) -> Any | None:
     raise ValueError(f"train.init_from={cfg.train.init_from!r} ({npz}) does not "
                      f"fit this config's networks: {e}") from None
   print(f"initialised from {npz}", flush=True)
-  return params
+  return params, {"path": str(npz), "sha256": io.file_sha256(npz)}
 
 
 def resumable_checkpoint(ckpt_dir: pathlib.Path, fingerprint: str,
@@ -406,16 +408,18 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
 
   restored, offset, prior_time = None, 0, 0.0
   initial = None  # train.init_from's parameters (a fresh run only)
+  init_record = None  # where they came from, kept by every checkpoint and export
   found = resumable_checkpoint(ckpt_dir, fingerprint, steps_per_epoch) if resume else None
   if found is not None:
     meta, npz = found
     restored = checkpoint.load(npz, template)
     offset, prior_time = int(meta["step"]), float(meta.get("time_s", 0.0))
+    init_record = meta.get("init_from")
     print(f"resuming from {npz.name} (step {offset})", flush=True)
     _truncate_jsonl(out_dir / "metrics.jsonl", offset)
   else:
     # Loaded before the folder is set aside, which could move the file away.
-    initial = initial_params(cfg, template)
+    initial, init_record = initial_params(cfg, template)
     _set_aside(out_dir)
 
   epochs_done = offset // steps_per_epoch
@@ -446,7 +450,8 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
     if local_step == 0:
       return  # the segment's starting point: already saved (or random init)
     meta = {"fingerprint": fingerprint, "git_revision": git_rev,
-            "config": cfg.to_dict(), "steps_per_epoch": steps_per_epoch,
+            "config": cfg.to_dict(), "init_from": init_record,
+            "steps_per_epoch": steps_per_epoch,
             "num_epochs": n_epochs, "time_s": log.elapsed_s(),
             "metrics": {k: v for k, v in log.last.items()}}
     checkpoint.save(ckpt_dir, step, params, meta,
@@ -496,6 +501,7 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
   export.export_policy(out_dir / "policy", final_params, cfg, obs_shapes,
                        action_size, obs_layout=obs_layout,
                        extra={"fingerprint": fingerprint, "git_revision": git_rev,
+                              "init_from": init_record,
                               "num_steps": trained_steps,
                               "planned_steps": total,
                               "stopped_at_time_budget": stopped_at is not None,

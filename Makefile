@@ -1,6 +1,7 @@
 # Every target creates or reuses .venv and installs the pinned dependencies itself.
 # CONFIG picks a training preset (cpu-smoke: the small embedded default; gpu: the
-# real run). OBJECTS=DIR evaluates any folder of user meshes.
+# real run). OBJECTS=DIR evaluates any folder of user meshes; POLICY=DIR
+# evaluates that exported policy (e.g. a GPU-trained one) instead of the run's.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -9,6 +10,7 @@ STAMP := $(VENV)/.installed
 CONFIG ?= cpu-smoke
 RUN_DIR ?= runs/$(CONFIG)
 OBJECTS ?=
+POLICY ?=
 ARGS ?=
 PYTEST_ARGS ?=
 
@@ -17,7 +19,7 @@ PYTEST_ARGS ?=
 
 help:
 	@echo "make train    # whole pipeline (objects, renders, contact maps, IK, PPO, eval) on CONFIG=$(CONFIG)"
-	@echo "make eval     # evaluate the exported policy of RUN_DIR (OBJECTS=DIR for your meshes)"
+	@echo "make eval     # evaluate the exported policy of RUN_DIR (OBJECTS=DIR for your meshes, POLICY=DIR for another policy)"
 	@echo "make test     # unit tests"
 	@echo "make objects render contact ik   # one stage (cached)"
 	@echo "make bench    # all benchmarks (bench-objects bench-render bench-contact bench-ik bench-env bench-train)"
@@ -39,7 +41,7 @@ train: $(STAMP)
 	$(CLI) pipeline --config $(CONFIG) --run-dir $(RUN_DIR) $(ARGS)
 
 eval: $(STAMP)
-	$(CLI) eval --config $(CONFIG) --run-dir $(RUN_DIR) $(if $(OBJECTS),--objects $(OBJECTS)) $(ARGS)
+	$(CLI) eval --config $(CONFIG) --run-dir $(RUN_DIR) $(if $(OBJECTS),--objects $(OBJECTS)) $(if $(POLICY),--policy $(POLICY)) $(ARGS)
 
 objects render contact ik: $(STAMP)
 	$(CLI) pipeline --config $(CONFIG) --run-dir $(RUN_DIR) --until $@ $(ARGS)

@@ -170,6 +170,33 @@ def test_init_checkpoint_enters_the_train_fingerprint_by_content(tmp_path):
     pipeline.fingerprints(missing)
 
 
+def test_an_exported_policy_json_loads_the_config_it_was_trained_with(tmp_path):
+  trained = config.load("gpu", ["ppo.episode_length=77"])
+  io.write_json(tmp_path / "policy.json", {"format": "second-grasp-policy/1",
+                                           "obs_size": 3, "config": trained.to_dict()})
+  cfg = config.load(str(tmp_path / "policy.json"), ["eval.episodes_per_object=1"])
+  assert cfg.ppo.episode_length == 77 and cfg.name == "gpu"
+  assert tuple(cfg.env.overrides) == tuple(trained.env.overrides)
+  assert cfg.eval.episodes_per_object == 1
+
+
+def test_a_warp_policy_evaluates_under_jax_on_the_cpu_only():
+  from second_grasp_jax.train import evaluate_cli
+  cfg = config.load("gpu")
+  assert "impl=warp" in cfg.env.overrides
+  on_cpu = evaluate_cli.cpu_impl_overrides(cfg, "cpu")
+  assert "impl=warp" not in on_cpu and "impl=jax" in on_cpu
+  assert [o for o in on_cpu if o != "impl=jax"] == [
+      o for o in cfg.env.overrides if o != "impl=warp"]  # the rest kept, in order
+  assert evaluate_cli.cpu_impl_overrides(cfg, "gpu") == tuple(cfg.env.overrides)
+
+
+def test_eval_with_a_missing_policy_folder_says_so(tmp_path, capsys):
+  from second_grasp_jax.train import evaluate_cli
+  assert evaluate_cli.run("cpu-smoke", str(tmp_path), policy=str(tmp_path / "nope")) == 1
+  assert "nope" in capsys.readouterr().out
+
+
 def test_select_contact_points_swaps_the_point_set(tmp_path):
   path = tmp_path / "contact_maps.npz"
   valid = np.array([[1, 0, 0]], bool)

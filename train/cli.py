@@ -70,7 +70,7 @@ def _eval(args: argparse.Namespace) -> int:
   _compile_cache()
   from second_grasp_jax.train import evaluate_cli
   return evaluate_cli.run(args.config, _run_dir(args), args.overrides,
-                          objects_dir=args.objects)
+                          objects_dir=args.objects, policy=args.policy)
 
 
 def _ablate(args: argparse.Namespace) -> int:
@@ -115,6 +115,10 @@ def register(subparsers) -> None:
   _common(p)
   p.add_argument("--objects", default=None, metavar="DIR",
                  help="a folder of user meshes (OBJ/STL/PLY/GLB/GLTF) to evaluate")
+  p.add_argument("--policy", default=None, metavar="DIR",
+                 help="an exported policy folder (policy.json + policy.npz) to "
+                 "evaluate instead of the run's own, with the config it was "
+                 "trained with; writes <run-dir>/eval_policy-<sha8>/")
   p.set_defaults(func=_eval)
 
   p = subparsers.add_parser(

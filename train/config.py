@@ -256,10 +256,13 @@ def _deep_update(base: dict[str, Any], saved: dict[str, Any]) -> dict[str, Any]:
 
 
 def load(preset_or_path: str, overrides=None) -> cfglib.ConfigDict:
-  """A preset name or a saved config.json, with dotted overrides applied."""
+  """A preset name, a saved config.json or an exported policy.json (the config
+  it was trained with), with dotted overrides applied."""
   if preset_or_path.endswith(".json"):
     from second_grasp_jax import io
     saved = io.read_json(preset_or_path)
+    if str(saved.get("format", "")).startswith("second-grasp-policy/"):
+      saved = saved["config"]
     # On top of its preset's defaults: keys added since it was saved exist
     # (with their defaults), so --set reaches them.
     preset = saved.get("name") if saved.get("name") in PRESETS else "cpu-smoke"

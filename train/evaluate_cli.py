@@ -14,22 +14,57 @@ def _config(config_arg: str, run_dir: pathlib.Path, overrides):
   return config.load(str(saved) if saved.exists() else config_arg, overrides)
 
 
-def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = None
-        ) -> int:
-  """Evaluates `<run_dir>/train/policy`; returns the exit code."""
+def cpu_impl_overrides(cfg, backend: str) -> tuple[str, ...]:
+  """`cfg.env.overrides` with impl=warp swapped for impl=jax on a CPU backend
+  (MuJoCo Warp needs a GPU), so a GPU-trained policy evaluates anywhere. The
+  two impls' contact physics differ: such figures rank conditions, they do
+  not reproduce the GPU's (docs/benchmarks/train.md)."""
+  over = tuple(cfg.env.overrides)
+  if backend != "cpu":
+    return over
+  return tuple("impl=jax" if o.replace(" ", "") in ("impl=warp", "impl='warp'",
+                                                   'impl="warp"') else o
+               for o in over)
+
+
+def _policy_tag(policy_dir: pathlib.Path) -> str:
+  return io.file_sha256(policy_dir / "policy.npz")[:8]
+
+
+def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = None,
+        policy: str | None = None) -> int:
+  """Evaluates `<run_dir>/train/policy`, or the exported policy folder `policy`
+  (with the config it was trained with, into `<run_dir>/eval_policy-<sha8>/`),
+  on the run's splits or on the meshes of `objects_dir`; returns the exit code."""
+  import jax
+  from second_grasp_jax import config as cfglib
   from second_grasp_jax.train import envio, evaluate, pipeline, video
   run_dir = pathlib.Path(run_dir)
-  cfg = _config(config_arg, run_dir, overrides)
-  policy_dir = run_dir / "train" / "policy"
+  if policy is None:
+    cfg = _config(config_arg, run_dir, overrides)
+    policy_dir = run_dir / "train" / "policy"
+  else:
+    from second_grasp_jax.train import config
+    policy_dir = pathlib.Path(policy)
+    if not (policy_dir / "policy.json").exists():
+      print(f"--policy {policy}: no exported policy there (policy.json missing)")
+      return 1
+    cfg = config.load(str(policy_dir / "policy.json"), overrides)
   if not (policy_dir / "policy.json").exists():
     print(f"no exported policy in {policy_dir}; run `make train` first")
     return 1
+  swapped = cpu_impl_overrides(cfg, jax.default_backend())
+  if swapped != tuple(cfg.env.overrides):
+    print("eval: the policy was trained under impl=warp, which needs a GPU; "
+          "evaluating under impl=jax on this CPU (contact physics differ)")
+    cfg = cfglib.apply_overrides(cfg, {"env.overrides": swapped})
   if objects_dir is None:
     dirs = {s: pipeline.stage_dir(run_dir, s, cfg) for s in pipeline.STAGES}
     out_dir = dirs["eval"]
+    if policy is not None:
+      out_dir = run_dir / f"eval_policy-{_policy_tag(policy_dir)}"
     splits = tuple(cfg.eval.splits)
   else:
-    from second_grasp_jax import config as cfglib
     src = pathlib.Path(objects_dir).resolve()
     ucfg = cfglib.apply_overrides(cfg, {"objects.import_dir": str(src)})
     fp = pipeline.fingerprints(ucfg)["objects"][:8]
@@ -38,6 +73,8 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
     pipeline.run(ucfg, user_dir, until="ik")
     dirs = {s: pipeline.stage_dir(user_dir, s, ucfg) for s in pipeline.STAGES}
     out_dir = dirs["eval"]
+    if policy is not None:
+      out_dir = user_dir / f"eval_policy-{_policy_tag(policy_dir)}"
     splits = tuple(sorted(set(envio.object_splits(dirs["objects"]))))
     cfg = ucfg
   names = envio.index_names(dirs)

@@ -67,6 +67,29 @@ def test_scale_extent_modes(extent):
     meshio.normalise(_box(), 0.1, "radius")
 
 
+def test_native_scale_keeps_the_files_size(tmp_path):
+  box = _box((0.06, 0.06, 0.12), (0.3, 0.0, 0.05))  # metres, off-centre
+  path = tmp_path / "tall.stl"
+  box.export(path)
+  cfg = _imports_cfg(scale_extent="native")
+  mesh, _ = meshio.load_user_mesh(path, cfg, 0.15)  # the 0.15 is not used
+  np.testing.assert_allclose(mesh.extents, [0.06, 0.06, 0.12], rtol=1e-6)
+  np.testing.assert_allclose(mesh.bounds.mean(axis=0), 0, atol=1e-9)
+  _box((60, 60, 120)).export(tmp_path / "mm.stl")  # millimetres: still metres out
+  mm, notes = meshio.load_user_mesh(tmp_path / "mm.stl", cfg, 0.15)
+  np.testing.assert_allclose(mm.extents, [0.06, 0.06, 0.12], rtol=1e-6)
+  assert any("millimetres" in n for n in notes)
+  src = tmp_path / "src"
+  src.mkdir()
+  path.rename(src / "tall.stl")
+  manifest = dataset.import_meshes(src, tmp_path / "out", config_overrides={
+      **FAST, "imports.scale_extent": "native"})
+  (o,) = dataset.load_manifest(manifest).objects
+  assert o.scale_extent == "native"
+  np.testing.assert_allclose(o.scale, np.linalg.norm([0.06, 0.06, 0.12]) / 2, rtol=1e-6)
+  np.testing.assert_allclose(o.load_mesh().extents, [0.06, 0.06, 0.12], rtol=1e-6)
+
+
 def _write_bad_files(d: pathlib.Path) -> dict[str, str]:
   """Writes one file per bad-mesh case; returns {file: expected error or note}."""
   box = trimesh.creation.box(extents=(1, 1, 1))

@@ -152,6 +152,22 @@ def test_box_split_enters_the_objects_fingerprint_only_when_on(monkeypatch, tmp_
   assert seen == {"collision.split_min_gain": 0.05}
 
 
+def test_native_import_size_reaches_the_importer_and_the_fingerprint(monkeypatch, tmp_path):
+  off = config.load("cpu-smoke", [f"objects.import_dir={str(tmp_path)!r}"])
+  on = config.load("cpu-smoke", [f"objects.import_dir={str(tmp_path)!r}",
+                                 "objects.import_scale_extent=native"])
+  assert "import_scale_extent" not in pipeline.stage_inputs("objects", off)
+  assert pipeline.fingerprints(on)["objects"] != pipeline.fingerprints(off)["objects"]
+  from second_grasp_jax import objects
+  seen = {}
+  monkeypatch.setattr(objects, "import_meshes",
+                      lambda *a, config_overrides=None, **k: seen.update(config_overrides))
+  ctx = pipeline.Context(cfg=on, run_dir=tmp_path, dirs={"objects": tmp_path / "objects"},
+                         fingerprints={})
+  pipeline._objects(ctx)  # pylint: disable=protected-access
+  assert seen["imports.scale_extent"] == "native"
+
+
 def test_init_checkpoint_enters_the_train_fingerprint_by_content(tmp_path):
   ckpts = tmp_path / "checkpoints"
   ckpts.mkdir()

@@ -58,6 +58,10 @@ def _base() -> dict[str, Any]:
           "import_dir": "",  # a folder of user meshes (objects.import_meshes)
           "import_scale": 0.0,  # 0: keep the importer's default scaling
           "import_split": "test_unseen",  # split recorded for imported meshes
+          # The importer's imports.scale_extent ("": its default, half the
+          # bounding-box diagonal set to import_scale or a seeded paper scale;
+          # "native": keep the meshes' own size in metres, only centred).
+          "import_scale_extent": "",
           "workers": 1,  # processes for make_dataset (CoACD dominates)
           # The objects stage's collision.split_min_gain: cut a piece's box when
           # one plane saves this share of the object's box volume (0: off).

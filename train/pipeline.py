@@ -72,8 +72,9 @@ def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   if stage == "objects":
     # An option at its "off" default is left out, so runs made before it
     # keep their fingerprints.
+    off_when_unset = ("collision_split_min_gain", "import_scale_extent")
     d = {k: v for k, v in cfg.objects.to_dict().items()
-         if k != "workers" and not (k == "collision_split_min_gain" and not v)}
+         if k != "workers" and not (k in off_when_unset and not v)}
     if cfg.objects.import_dir:
       d["import_files"] = _dir_digest(cfg.objects.import_dir)
     return d
@@ -192,6 +193,8 @@ def _objects(ctx: Context) -> None:
   c = ctx.cfg.objects
   out = ctx.dirs["objects"]
   overrides = {"collision.split_min_gain": c.collision_split_min_gain}
+  if c.import_scale_extent:
+    overrides["imports.scale_extent"] = c.import_scale_extent
   if c.import_dir:
     objects.import_meshes(c.import_dir, out, scale=c.import_scale or None,
                           seed=c.seed, split=c.import_split, config_overrides=overrides)

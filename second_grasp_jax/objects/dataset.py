@@ -64,7 +64,8 @@ def default_config() -> ConfigDict:
           # Which extent `scale` sets: "half_diagonal" (half the bounding-box
           # diagonal ~ the bounding-sphere radius: DexGraspNet's convention, whose
           # meshes fit a unit sphere and are multiplied by the scale),
-          # "diagonal" or "max_extent".
+          # "diagonal", "max_extent", or "native" (the file's own size, only
+          # centred; the record's scale is then its half diagonal).
           scale_extent="half_diagonal",
           scales=list(PAPER_SCALES),
           max_faces=20000,  # decimate above this
@@ -408,7 +409,9 @@ def _import_one_worker(args) -> tuple[str, Any]:
         pieces = meshio.source_pieces(path, mesh) or None
       rec = _write_object(
           out, object_id, mesh, np.full(len(mesh.faces), -1, np.int32), cfg, pieces=pieces,
-          category=category, split=split, scale=float(obj_scale),
+          category=category, split=split,
+          scale=(_scale_of(mesh) if cfg.imports.scale_extent == "native"
+                 else float(obj_scale)),
           scale_extent=cfg.imports.scale_extent, part_names=[], source=rel,
           params=dict(source_sha256=src_hash), warnings=notes, fingerprint=fingerprint)
     return "ok", rec.to_json()

@@ -21,7 +21,9 @@ import numpy as np
 import trimesh
 
 MESH_SUFFIXES = (".obj", ".stl", ".ply", ".off", ".glb", ".gltf")
-SCALE_EXTENTS = ("half_diagonal", "diagonal", "max_extent")
+# "native": the file's own size (metres, or millimetres by `imports.mm_extent`),
+# only centred: for meshes already at real-world size (YCB, scans).
+SCALE_EXTENTS = ("half_diagonal", "diagonal", "max_extent", "native")
 
 
 class MeshError(ValueError):
@@ -193,22 +195,28 @@ def repair_mesh(mesh: trimesh.Trimesh, path, cfg) -> tuple[trimesh.Trimesh, list
 
 
 def normalise(mesh: trimesh.Trimesh, scale: float, scale_extent: str) -> trimesh.Trimesh:
-  """Centres the bounding box at the origin and scales `scale_extent` to `scale` m."""
+  """Centres the bounding box at the origin and scales `scale_extent` to `scale` m
+  (`scale_extent="native"`: no scaling, `scale` unused)."""
   if scale_extent not in SCALE_EXTENTS:
     raise ValueError(f"imports.scale_extent must be one of {SCALE_EXTENTS}, "
                      f"got {scale_extent!r}")
   if not np.isfinite(scale) or scale <= 0:
     raise ValueError(f"scale must be a positive number of metres, got {scale}")
   lo, hi = mesh.bounds
-  current = {"half_diagonal": np.linalg.norm(hi - lo) / 2, "diagonal": np.linalg.norm(hi - lo),
-             "max_extent": np.max(hi - lo)}[scale_extent]
+  if scale_extent == "native":
+    factor = 1.0
+  else:
+    current = {"half_diagonal": np.linalg.norm(hi - lo) / 2,
+               "diagonal": np.linalg.norm(hi - lo),
+               "max_extent": np.max(hi - lo)}[scale_extent]
+    factor = scale / current
   out = mesh.copy()
   out.apply_translation(-(lo + hi) / 2)
-  out.apply_scale(scale / current)
+  out.apply_scale(factor)
   # x_out = factor * (unit * x_file - centre): kept to map source pieces too.
   out.metadata["from_file"] = dict(unit=float(mesh.metadata.get("unit_scale", 1.0)),
                                    centre=((lo + hi) / 2).tolist(),
-                                   factor=float(scale / current))
+                                   factor=float(factor))
   return out
 
 

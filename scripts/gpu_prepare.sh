@@ -12,6 +12,12 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
+copy_stages() {  # SRC DST: a run folder's stages without its train/ and eval/
+  mkdir -p "$2"
+  for f in "$1"/*; do
+    case "$(basename "$f")" in train|eval) ;; *) cp -r "$f" "$2/" ;; esac
+  done
+}
 if [ ! -d .whl ]; then
   mkdir -p .whl .wc0 .wc1 .wc2 .wc3 .wc4
   $PY -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
@@ -44,10 +50,8 @@ fi
 #   runs/gpu_split  the preset's stages with objects.collision_split_min_gain=0.05
 #   runs/gpu_split_ft  the same stages + the 24.5-minute checkpoint in init/
 if [ ! -d runs/gpu_cut ]; then
+  copy_stages runs/gpu runs/gpu_cut
   mkdir -p runs/gpu_cut/train
-  for f in runs/gpu/*; do
-    case "$(basename "$f")" in train|eval) ;; *) cp -r "$f" runs/gpu_cut/ ;; esac
-  done
   cp -r docs/results/gpu-2026-12-16c/policy runs/gpu_cut/train/
   cp docs/results/gpu-2026-12-16c/train_config.json runs/gpu_cut/train/config.json
   $PY scripts/split_proxies.py runs/gpu_cut --categories kettle
@@ -66,10 +70,8 @@ fi
 # normaliser; 4.8 MB), which lives only in runs/gpu_pr on this box.
 ckpt=$(ls runs/gpu_pr/train/checkpoints/step_*.json 2>/dev/null | tail -1 || true)
 if [ ! -d runs/gpu_split_ft ] && [ -n "$ckpt" ]; then
+  copy_stages runs/gpu_split runs/gpu_split_ft
   mkdir -p runs/gpu_split_ft/init
-  for f in runs/gpu_split/*; do
-    case "$(basename "$f")" in train|eval) ;; *) cp -r "$f" runs/gpu_split_ft/ ;; esac
-  done
   cp "$ckpt" "${ckpt%.json}.npz" runs/gpu_split_ft/init/
 fi
 du -sh .whl .wc0 .wc1 .wc2 .wc3 .wc4 runs/gpu runs/gpu_cut runs/gpu_split runs/gpu_split_ft 2>/dev/null

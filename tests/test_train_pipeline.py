@@ -142,14 +142,20 @@ def test_box_split_enters_the_objects_fingerprint_only_when_on(monkeypatch, tmp_
   assert "collision_split_min_gain" not in pipeline.stage_inputs("objects", off)
   assert pipeline.fingerprints(on)["objects"] != pipeline.fingerprints(off)["objects"]
   # The setting reaches the objects stage's own config.
+  assert _objects_stage_overrides(monkeypatch, tmp_path, on, "make_dataset") == {
+      "collision.split_min_gain": 0.05}
+
+
+def _objects_stage_overrides(monkeypatch, tmp_path, cfg, maker: str) -> dict:
+  """The config_overrides the objects stage passes to `objects.<maker>`."""
   from second_grasp_jax import objects
   seen = {}
-  monkeypatch.setattr(objects, "make_dataset",
+  monkeypatch.setattr(objects, maker,
                       lambda *a, config_overrides=None, **k: seen.update(config_overrides))
-  ctx = pipeline.Context(cfg=on, run_dir=tmp_path, dirs={"objects": tmp_path / "objects"},
+  ctx = pipeline.Context(cfg=cfg, run_dir=tmp_path, dirs={"objects": tmp_path / "objects"},
                          fingerprints={})
   pipeline._objects(ctx)  # pylint: disable=protected-access
-  assert seen == {"collision.split_min_gain": 0.05}
+  return seen
 
 
 def test_native_import_size_reaches_the_importer_and_the_fingerprint(monkeypatch, tmp_path):
@@ -158,13 +164,7 @@ def test_native_import_size_reaches_the_importer_and_the_fingerprint(monkeypatch
                                  "objects.import_scale_extent=native"])
   assert "import_scale_extent" not in pipeline.stage_inputs("objects", off)
   assert pipeline.fingerprints(on)["objects"] != pipeline.fingerprints(off)["objects"]
-  from second_grasp_jax import objects
-  seen = {}
-  monkeypatch.setattr(objects, "import_meshes",
-                      lambda *a, config_overrides=None, **k: seen.update(config_overrides))
-  ctx = pipeline.Context(cfg=on, run_dir=tmp_path, dirs={"objects": tmp_path / "objects"},
-                         fingerprints={})
-  pipeline._objects(ctx)  # pylint: disable=protected-access
+  seen = _objects_stage_overrides(monkeypatch, tmp_path, on, "import_meshes")
   assert seen["imports.scale_extent"] == "native"
 
 

@@ -19,11 +19,11 @@ def cpu_impl_overrides(cfg, backend: str) -> tuple[str, ...]:
   (MuJoCo Warp needs a GPU), so a GPU-trained policy evaluates anywhere. The
   two impls' contact physics differ: such figures rank conditions, they do
   not reproduce the GPU's (docs/benchmarks/train.md)."""
+  from second_grasp_jax import config as cfglib
   over = tuple(cfg.env.overrides)
   if backend != "cpu":
     return over
-  return tuple("impl=jax" if o.replace(" ", "") in ("impl=warp", "impl='warp'",
-                                                   'impl="warp"') else o
+  return tuple("impl=jax" if cfglib.parse_overrides([o]).get("impl") == "warp" else o
                for o in over)
 
 
@@ -40,19 +40,16 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
   from second_grasp_jax import config as cfglib
   from second_grasp_jax.train import envio, evaluate, pipeline, video
   run_dir = pathlib.Path(run_dir)
+  policy_dir = run_dir / "train" / "policy" if policy is None else pathlib.Path(policy)
+  if not (policy_dir / "policy.json").exists():
+    print(f"no exported policy in {policy_dir} (policy.json missing)"
+          + ("; run `make train` first" if policy is None else ""))
+    return 1
   if policy is None:
     cfg = _config(config_arg, run_dir, overrides)
-    policy_dir = run_dir / "train" / "policy"
   else:
     from second_grasp_jax.train import config
-    policy_dir = pathlib.Path(policy)
-    if not (policy_dir / "policy.json").exists():
-      print(f"--policy {policy}: no exported policy there (policy.json missing)")
-      return 1
     cfg = config.load(str(policy_dir / "policy.json"), overrides)
-  if not (policy_dir / "policy.json").exists():
-    print(f"no exported policy in {policy_dir}; run `make train` first")
-    return 1
   swapped = cpu_impl_overrides(cfg, jax.default_backend())
   if swapped != tuple(cfg.env.overrides):
     print("eval: the policy was trained under impl=warp, which needs a GPU; "
@@ -60,9 +57,6 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
     cfg = cfglib.apply_overrides(cfg, {"env.overrides": swapped})
   if objects_dir is None:
     dirs = {s: pipeline.stage_dir(run_dir, s, cfg) for s in pipeline.STAGES}
-    out_dir = dirs["eval"]
-    if policy is not None:
-      out_dir = run_dir / f"eval_policy-{_policy_tag(policy_dir)}"
     splits = tuple(cfg.eval.splits)
   else:
     src = pathlib.Path(objects_dir).resolve()
@@ -72,11 +66,11 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
     # Import, render, contact maps and pseudo poses for the user's meshes.
     pipeline.run(ucfg, user_dir, until="ik")
     dirs = {s: pipeline.stage_dir(user_dir, s, ucfg) for s in pipeline.STAGES}
-    out_dir = dirs["eval"]
-    if policy is not None:
-      out_dir = user_dir / f"eval_policy-{_policy_tag(policy_dir)}"
     splits = tuple(sorted(set(envio.object_splits(dirs["objects"]))))
     cfg = ucfg
+  out_dir = dirs["eval"]
+  if policy is not None:  # beside the folder's own eval/, never over it
+    out_dir = out_dir.with_name(f"eval_policy-{_policy_tag(policy_dir)}")
   names = envio.index_names(dirs)
   report = evaluate.evaluate(policy_dir, envio.eval_env(cfg, dirs), cfg, out_dir,
                              categories=names["categories"], intents=names["intents"],

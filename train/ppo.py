@@ -426,7 +426,8 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
   remaining = n_epochs - epochs_done
   log = _RunLog(out_dir, total, offset, prior_time, cfg.train.success_metric)
   git_rev = checkpoint.git_revision()
-  final_params = restored if restored is not None else initial
+  start_params = restored if restored is not None else initial  # None: random init
+  final_params = start_params
   # Wall-clock budget over all segments (compile included): training stops at
   # the first checkpoint past it and exports that policy.
   budget_s = 60.0 * float(cfg.train.max_minutes)
@@ -479,7 +480,7 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
           wrap_env_fn=wrap_env_fn,
           progress_fn=progress_fn,
           policy_params_fn=policy_params_fn,
-          restore_params=restored if restored is not None else initial,
+          restore_params=start_params,
           training_metrics_steps=log_every,
           **kwargs)
       final_params = params

@@ -207,6 +207,33 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
   return found
 
 
+def _merge_small_slices(bounds: list[int], strengths: list[float],
+                        bin_face: np.ndarray, face_weight: np.ndarray,
+                        min_area: float) -> tuple[list[int], list[float]]:
+  """Drops cuts until every slice's faces hold at least `min_area`.
+
+  Args:
+    bounds: slice k spans bins [bounds[k], bounds[k + 1]); len = slices + 1.
+    strengths: strength of each inner bound (bounds[1:-1]).
+    bin_face: (F,) slicing bin of each face; face_weight: (F,) its area (0 for
+      faces that belong to no slice).
+  Returns:
+    (bounds, strengths) with each smallest slice merged across its weaker cut.
+  """
+  bounds, strengths = list(bounds), list(strengths)
+  while len(bounds) > 2:
+    area = [face_weight[(bin_face >= bounds[k]) & (bin_face < bounds[k + 1])].sum()
+            for k in range(len(bounds) - 1)]
+    k = int(np.argmin(area))
+    if area[k] >= min_area:
+      break
+    left = strengths[k - 1] if k > 0 else np.inf
+    right = strengths[k] if k < len(strengths) else np.inf
+    cut = k - 1 if left <= right else k  # index into strengths
+    del bounds[cut + 1], strengths[cut]
+  return bounds, strengths
+
+
 def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
                  ) -> tuple[np.ndarray, list[dict]]:
   """Cuts a mesh into candidate parts from its geometry.
@@ -276,6 +303,12 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
 
   t_face = (centroids - mean) @ axis
   bin_face = np.clip(np.digitize(t_face, bins) - 1, 0, cfg.slices - 1)
+  # The cuts were sized on area samples, but faces join the slice of their
+  # centroid: a blade's few long triangles can leave its tip slice with almost
+  # no faces. Enforce the minimum part size on the faces as well.
+  bounds, strengths = _merge_small_slices(
+      bounds, list(strengths), bin_face, np.where(in_protrusion, 0.0, areas),
+      cfg.min_part_fraction * total)
   face_segment = np.zeros(len(areas), np.int32)
   for k in range(len(bounds) - 1):
     face_segment[(bin_face >= bounds[k]) & (bin_face < bounds[k + 1])] = k
@@ -329,14 +362,32 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
   slices = [k for k, p in enumerate(parts) if p["kind"] == "slice"]
   n = len(slices)
   body = parts[main]
-  body_elongated = body.get("length", 0) > 2.5 * max(body.get("width", 1), 1e-9)
+  elongated = lambda p: p.get("length", 0) > 2.5 * max(p.get("width", 1), 1e-9)
+  body_elongated = elongated(body)
   wider = [k for k in slices if parts[k]["width"] > 1.3 * body["width"]]
+  protrusions = [p for p in parts if p["kind"] == "protrusion"]
+  tool_protrusions = body_elongated and bool(protrusions)
+  # A knife's blade can hold more surface than its handle: a flat elongated main
+  # part is a blade when a rounder elongated part (the handle) lies beside it.
+  handle = None
+  if body_elongated and body["flatness"] < 0.2:
+    rounder = [k for k in slices if k != main and parts[k]["flatness"] >= 0.2
+               and elongated(parts[k])]
+    handle = max(rounder, key=lambda k: parts[k]["length"], default=None)
   for pos, k in enumerate(slices):
     p = parts[k]
     at_end = pos in (0, n - 1)
     top = pos == n - 1
     if k == main:
-      p["name"] = "handle" if body_elongated and (wider or n > 1) else "body"
+      p["name"] = ("blade" if handle is not None else
+                   "handle" if body_elongated and (wider or n > 1 or tool_protrusions)
+                   else "body")
+      continue
+    if k == handle:
+      p["name"] = "handle"
+      continue
+    if handle is not None and p["flatness"] < 0.2:
+      p["name"] = "tip"  # the blade's narrowing end
       continue
     if p["flatness"] < 0.2 and p["width"] > 0.5 * body["width"]:
       p["name"] = "blade"
@@ -358,9 +409,10 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
     else:
       p["name"] = ("lid" if top and vertical else "base" if pos == 0 and vertical
                    else "middle" if 0 < pos < n - 1 else "end")
-  protrusions = [p for p in parts if p["kind"] == "protrusion"]
   for j, p in enumerate(protrusions):
-    p["name"] = ("handle", "spout", "nozzle")[min(j, 2)]
+    # Off a long thin main part (a spatula's handle) a protrusion is the
+    # tool's working end, not a second handle.
+    p["name"] = "blade" if tool_protrusions else ("handle", "spout", "nozzle")[min(j, 2)]
   for p in parts:
     if p["kind"] == "cap":
       p["name"] = p["end"]

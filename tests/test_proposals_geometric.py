@@ -7,6 +7,7 @@ import trimesh
 
 from second_grasp_jax import config as config_lib
 from second_grasp_jax.contact import proposals, proposer_geometric, render, segment
+from second_grasp_jax.objects import categories
 
 SIZE = 96
 
@@ -66,6 +67,48 @@ def test_segments_match_ground_truth_parts(cfg, make):
   # Deterministic for a seed.
   seg2, _ = proposer_geometric.segment_mesh(mesh, cfg.geometric)
   np.testing.assert_array_equal(seg, seg2)
+
+
+def _named_precision(category: str, seed: int, cfg) -> dict[str, float]:
+  """{part name shared with the ground truth: share of that proposed part's
+  area on the ground-truth part of the same name} for one procedural object."""
+  lm, _ = categories.generate(category, seed)
+  mesh = lm.to_trimesh()
+  seg, parts = proposer_geometric.segment_mesh(mesh, cfg.geometric)
+  areas = mesh.area_faces
+  out = {}
+  for k, part in enumerate(parts):
+    if part["name"] in lm.part_names:
+      sel = seg == k
+      on_part = sel & (lm.face_part == lm.part_names.index(part["name"]))
+      out[part["name"]] = areas[on_part].sum() / areas[sel].sum()
+  return out
+
+
+@pytest.mark.parametrize("category,seed,names", [
+    # A knife's blade can hold more surface than its handle (seeds 0-3 all
+    # named the blade "handle" before the flat-main-part rule).
+    ("knife", 0, ("handle", "blade")), ("knife", 3, ("handle", "blade")),
+    # A spatula sliced as one long part with its blade as protrusions (seeds 0
+    # and 2 named the blade "handle", "spout", "nozzle").
+    ("spatula", 0, ("blade",)), ("spatula", 2, ("blade",)),
+    ("mug", 0, ("handle", "body"))])
+def test_part_names_point_at_the_named_part(cfg, category, seed, names):
+  got = _named_precision(category, seed, cfg)
+  for name in names:
+    assert got.get(name, 0.0) > 0.85, (name, got)
+
+
+@pytest.mark.parametrize("category", ["knife", "pan"])
+def test_every_part_holds_the_minimum_area(cfg, category):
+  # Cuts are sized on area samples, faces go to the slice of their centroid:
+  # without the face-area merge a knife's tip slice held 0.5 % of the surface.
+  for seed in range(4):
+    lm, _ = categories.generate(category, seed)
+    _, parts = proposer_geometric.segment_mesh(lm.to_trimesh(), cfg.geometric)
+    small = [(p["name"], round(p["area_fraction"], 4)) for p in parts
+             if p["area_fraction"] < cfg.geometric.min_part_fraction]
+    assert not small, (category, seed, small)
 
 
 def test_proposer_never_reads_ground_truth(cfg, mug):

@@ -1,0 +1,84 @@
+"""How well the geometric proposer's part names match the ground-truth parts.
+
+For every object of an objects folder (procedural objects carry per-face
+labels, `face_part.npy`), runs `proposer_geometric.segment_mesh` and, for each
+ground-truth part name the proposer also uses, reports per category:
+
+- found: the share of objects on which a proposed part has that exact name;
+- precision: over those, the mean share of the named part's surface area that
+  lies on the ground-truth part of the same name (1: asking for "handle"
+  sends the hand to the handle; 0: to another part).
+
+Segmentation only: the names of the contact maps' rows are these names, and
+their points are these segments' visible faces.
+
+Usage: python scripts/part_names.py OBJECTS_DIR [--categories knife,mug]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import pathlib
+import sys
+
+import numpy as np
+
+
+def name_precision(mesh, face_part: np.ndarray, part_names, cfg) -> dict[str, float]:
+  """{ground-truth part name: area precision of the proposed part so named}."""
+  from second_grasp_jax.contact import proposer_geometric
+  segment, parts = proposer_geometric.segment_mesh(mesh, cfg)
+  areas = np.asarray(mesh.area_faces)
+  out = {}
+  for k, part in enumerate(parts):
+    name = part["name"]
+    if name in part_names:
+      sel = segment == k
+      hit = sel & (face_part == part_names.index(name))
+      out[name] = float(areas[hit].sum() / max(areas[sel].sum(), 1e-12))
+  return out
+
+
+def main(argv=None) -> int:
+  ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  ap.add_argument("objects_dir")
+  ap.add_argument("--categories", default="", help="comma-separated (default: all)")
+  args = ap.parse_args(argv)
+  from second_grasp_jax import objects
+  from second_grasp_jax.contact import proposals
+  cfg = proposals.default_config().geometric
+  root = pathlib.Path(args.objects_dir)
+  wanted = set(filter(None, args.categories.split(",")))
+  found = collections.defaultdict(list)     # (category, part) -> [0/1]
+  precision = collections.defaultdict(list)  # (category, part) -> [p]
+  records = [r for r in objects.load_manifest(root).objects
+             if not wanted or r.category in wanted]
+  for i, rec in enumerate(records):
+    try:
+      mesh, face_part = rec.load_mesh(), rec.face_part()
+    except Exception as e:  # one bad object never stops the table
+      print(f"{rec.id}: skipped ({type(e).__name__}: {e})", file=sys.stderr)
+      continue
+    got = name_precision(mesh, face_part, list(rec.part_names), cfg)
+    for name in rec.part_names:
+      found[(rec.category, name)].append(name in got)
+      if name in got:
+        precision[(rec.category, name)].append(got[name])
+    print(f"\r{i + 1}/{len(records)} objects", end="", file=sys.stderr, flush=True)
+  print(file=sys.stderr)
+  print("| category | part | objects | found % | precision |")
+  print("|---|---|---|---|---|")
+  for key in sorted(found):
+    p = precision[key]
+    print(f"| {key[0]} | {key[1]} | {len(found[key])} | "
+          f"{100 * np.mean(found[key]):.0f} | {np.mean(p) if p else float('nan'):.2f} |")
+  allp = [x for v in precision.values() for x in v]
+  allf = [x for v in found.values() for x in v]
+  print(f"\nall: found {100 * np.mean(allf):.1f} % of {len(allf)} (object, part) pairs, "
+        f"mean precision {np.mean(allp):.3f}")
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

@@ -307,7 +307,7 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   # centroid: a blade's few long triangles can leave its tip slice with almost
   # no faces. Enforce the minimum part size on the faces as well.
   bounds, strengths = _merge_small_slices(
-      bounds, list(strengths), bin_face, np.where(in_protrusion, 0.0, areas),
+      bounds, strengths, bin_face, np.where(in_protrusion, 0.0, areas),
       cfg.min_part_fraction * total)
   face_segment = np.zeros(len(areas), np.int32)
   for k in range(len(bounds) - 1):

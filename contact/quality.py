@@ -66,6 +66,27 @@ def match_part(intent_part: str, part_names, raw_faces: np.ndarray,
   return int(np.bincount(labels).argmax()), "overlap"
 
 
+def segment_name_precision(face_segment: np.ndarray, segment_names, areas: np.ndarray,
+                           face_part: np.ndarray, part_names) -> dict[str, float]:
+  """How well a segmentation's names point at the ground-truth parts.
+
+  Args:
+    face_segment: (F,) segment index per face; segment_names: name per segment;
+    areas: (F,) face areas; face_part: (F,) ground-truth part per face;
+    part_names: the object's ground-truth part names.
+  Returns:
+    {name shared by a segment and a ground-truth part: share of that segment's
+    area on the ground-truth part of the same name}.
+  """
+  out = {}
+  for k, name in enumerate(segment_names):
+    if name in part_names:
+      sel = face_segment == k
+      hit = sel & (face_part == list(part_names).index(name))
+      out[name] = float(areas[hit].sum() / max(areas[sel].sum(), 1e-12))
+  return out
+
+
 def count_components(points: np.ndarray, radius: float) -> int:
   """Connected components of a radius graph over points (P, 3); 0 for no point."""
   from scipy.sparse import csgraph

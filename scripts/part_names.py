@@ -7,7 +7,10 @@ ground-truth part name the proposer also uses, reports per category:
 - found: the share of objects on which a proposed part has that exact name;
 - precision: over those, the mean share of the named part's surface area that
   lies on the ground-truth part of the same name (1: asking for "handle"
-  sends the hand to the handle; 0: to another part).
+  sends the hand to the handle; 0: to another part;
+  `contact.quality.segment_name_precision`);
+
+and how many proposed parts are smaller than `geometric.min_part_fraction`.
 
 Segmentation only: the names of the contact maps' rows are these names, and
 their points are these segments' visible faces.
@@ -25,33 +28,19 @@ import sys
 import numpy as np
 
 
-def name_precision(mesh, face_part: np.ndarray, part_names, cfg) -> dict[str, float]:
-  """{ground-truth part name: area precision of the proposed part so named}."""
-  from second_grasp_jax.contact import proposer_geometric
-  segment, parts = proposer_geometric.segment_mesh(mesh, cfg)
-  areas = np.asarray(mesh.area_faces)
-  out = {}
-  for k, part in enumerate(parts):
-    name = part["name"]
-    if name in part_names:
-      sel = segment == k
-      hit = sel & (face_part == part_names.index(name))
-      out[name] = float(areas[hit].sum() / max(areas[sel].sum(), 1e-12))
-  return out
-
-
 def main(argv=None) -> int:
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("objects_dir")
   ap.add_argument("--categories", default="", help="comma-separated (default: all)")
   args = ap.parse_args(argv)
   from second_grasp_jax import objects
-  from second_grasp_jax.contact import proposals
+  from second_grasp_jax.contact import proposals, proposer_geometric, quality
   cfg = proposals.default_config().geometric
   root = pathlib.Path(args.objects_dir)
   wanted = set(filter(None, args.categories.split(",")))
   found = collections.defaultdict(list)     # (category, part) -> [0/1]
   precision = collections.defaultdict(list)  # (category, part) -> [p]
+  n_parts = n_small = 0
   records = [r for r in objects.load_manifest(root).objects
              if not wanted or r.category in wanted]
   for i, rec in enumerate(records):
@@ -60,7 +49,12 @@ def main(argv=None) -> int:
     except Exception as e:  # one bad object never stops the table
       print(f"{rec.id}: skipped ({type(e).__name__}: {e})", file=sys.stderr)
       continue
-    got = name_precision(mesh, face_part, list(rec.part_names), cfg)
+    segment, parts = proposer_geometric.segment_mesh(mesh, cfg)
+    n_parts += len(parts)
+    n_small += sum(p["area_fraction"] < cfg.min_part_fraction for p in parts)
+    got = quality.segment_name_precision(segment, [p["name"] for p in parts],
+                                         np.asarray(mesh.area_faces), face_part,
+                                         rec.part_names)
     for name in rec.part_names:
       found[(rec.category, name)].append(name in got)
       if name in got:
@@ -77,6 +71,8 @@ def main(argv=None) -> int:
   allf = [x for v in found.values() for x in v]
   print(f"\nall: found {100 * np.mean(allf):.1f} % of {len(allf)} (object, part) pairs, "
         f"mean precision {np.mean(allp):.3f}")
+  print(f"proposed parts: {n_parts}, {n_small} under geometric.min_part_fraction "
+        f"({cfg.min_part_fraction:g} of the surface)")
   return 0
 
 

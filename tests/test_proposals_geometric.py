@@ -6,7 +6,7 @@ import pytest
 import trimesh
 
 from second_grasp_jax import config as config_lib
-from second_grasp_jax.contact import proposals, proposer_geometric, render, segment
+from second_grasp_jax.contact import proposals, proposer_geometric, quality, render, segment
 from second_grasp_jax.objects import categories
 
 SIZE = 96
@@ -70,19 +70,12 @@ def test_segments_match_ground_truth_parts(cfg, make):
 
 
 def _named_precision(category: str, seed: int, cfg) -> dict[str, float]:
-  """{part name shared with the ground truth: share of that proposed part's
-  area on the ground-truth part of the same name} for one procedural object."""
+  """`quality.segment_name_precision` of one procedural object's proposal."""
   lm, _ = categories.generate(category, seed)
   mesh = lm.to_trimesh()
   seg, parts = proposer_geometric.segment_mesh(mesh, cfg.geometric)
-  areas = mesh.area_faces
-  out = {}
-  for k, part in enumerate(parts):
-    if part["name"] in lm.part_names:
-      sel = seg == k
-      on_part = sel & (lm.face_part == lm.part_names.index(part["name"]))
-      out[part["name"]] = areas[on_part].sum() / areas[sel].sum()
-  return out
+  return quality.segment_name_precision(seg, [p["name"] for p in parts],
+                                        mesh.area_faces, lm.face_part, lm.part_names)
 
 
 @pytest.mark.parametrize("category,seed,names", [

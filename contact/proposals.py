@@ -54,6 +54,10 @@ def default_config() -> config_lib.ConfigDict:
           "min_part_fraction": 0.03,  # of the surface area
           "slices": 24,               # principal-axis profile resolution
           "jump_ratio": 0.12,         # relative radius jump that cuts a part
+          # m above the object's lowest point that a part's top must reach to
+          # be proposed: a fingertip (about 2 cm across) cannot hold a foot
+          # ring or flat bottom lying on the table (a wine glass's 0.4 cm base)
+          "min_top_height": 0.02,
           "seed": 0,
       },
       "vlm": {

@@ -245,7 +245,8 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   Returns:
     face_segment: (F,) int32 part index per face.
     parts: per part a dict with `name`, `kind` ("slice" | "protrusion" |
-      "cap"), `area_fraction`, `strength` (how clear its boundary is, >= 0).
+      "cap"), `area_fraction`, `strength` (how clear its boundary is, >= 0),
+      `top_height` (m from the mesh's lowest point to the part's highest).
   """
   cfg = cfg or proposals.default_config().geometric
   areas = np.asarray(mesh.area_faces, np.float64)
@@ -348,10 +349,14 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
         face_segment[sel] = len(parts)
         parts.append({"kind": "cap", "strength": 0.3, "end": name})
 
+  z = np.asarray(mesh.vertices)[:, 2]
+  face_top = z[np.asarray(mesh.faces)].max(1) - z.min()
   for k, part in enumerate(parts):
     part["area_fraction"] = float(areas[face_segment == k].sum() / total)
+    part["top_height"] = float(face_top[face_segment == k].max(initial=0.0))
   vertical = abs(axis[2]) > 0.5
   _name_parts(parts, main, vertical)
+  face_segment, parts = _merge_same_names(face_segment, parts)
   for part in parts:
     part.pop("bins", None)
   return face_segment, parts
@@ -389,8 +394,8 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
     if handle is not None and p["flatness"] < 0.2:
       p["name"] = "tip"  # the blade's narrowing end
       continue
-    if p["flatness"] < 0.2 and p["width"] > 0.5 * body["width"]:
-      p["name"] = "blade"
+    if body_elongated and p["flatness"] < 0.2 and p["width"] > 0.5 * body["width"]:
+      p["name"] = "blade"  # off a handle; a mug's flat side slice is not one
     elif p["width"] > 1.3 * body["width"]:
       p["name"] = "head" if body_elongated else (
           "lid" if top and vertical else "base" if pos == 0 and vertical else "rim")
@@ -416,11 +421,37 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
   for p in parts:
     if p["kind"] == "cap":
       p["name"] = p["end"]
-  used: dict[str, int] = {}
-  for p in parts:  # unique names: "handle", "handle 2"
-    used[p["name"]] = used.get(p["name"], 0) + 1
-    if used[p["name"]] > 1:
-      p["name"] = f"{p['name']} {used[p['name']]}"
+
+
+def _merge_same_names(face_segment: np.ndarray, parts: list[dict]
+                      ) -> tuple[np.ndarray, list[dict]]:
+  """One part per name: a spatula blade found as three side protrusions, or a
+  hammer head on both sides of its handle, is one part to ask for.
+
+  Args:
+    face_segment: (F,) int part index per face.
+    parts: named parts (`_name_parts`), some names possibly repeated.
+
+  Returns:
+    (F,) int32 part index per face into the merged parts, and those parts (in
+    order of first appearance; area fractions summed, strengths maxed; kind
+    and the other fields from the largest piece).
+  """
+  first: dict[str, int] = {}
+  merged: list[dict] = []
+  new_index = np.zeros(len(parts), np.int32)
+  for k, p in enumerate(parts):
+    j = first.setdefault(p["name"], len(merged))
+    new_index[k] = j
+    if j == len(merged):
+      merged.append(dict(p))
+      continue
+    m = merged[j]
+    keep = p if p["area_fraction"] > m["area_fraction"] else m
+    merged[j] = dict(keep, area_fraction=m["area_fraction"] + p["area_fraction"],
+                     strength=max(m["strength"], p["strength"]),
+                     top_height=max(m["top_height"], p["top_height"]))
+  return new_index[face_segment], merged
 
 
 _DESCRIPTIONS = {
@@ -430,20 +461,32 @@ _DESCRIPTIONS = {
 }
 
 
+def graspable(parts: list[dict], min_top_height: float) -> list[bool]:
+  """Per part, whether its top rises `min_top_height` (m) above the object's
+  lowest point; the tallest part always counts, so an object keeps one."""
+  ok = [p["top_height"] >= min_top_height for p in parts]
+  if parts and not any(ok):
+    ok[int(np.argmax([p["top_height"] for p in parts]))] = True
+  return ok
+
+
 def proposals_from_segments(face_segment: np.ndarray, parts: list[dict],
-                            views: Mapping[str, np.ndarray], min_pixels: int = 12
-                            ) -> dict:
+                            views: Mapping[str, np.ndarray], min_pixels: int = 12,
+                            min_top_height: float = 0.0) -> dict:
   """Proposal dict (schema of `proposals.py`) from a face segmentation.
 
   Boxes are the tight boxes of the pixels whose visible face belongs to the part
   (`views["face_index"]`); views with fewer than `min_pixels` such pixels are not
-  visible for that part.
+  visible for that part. Parts lower than `min_top_height` (`graspable`) are
+  not proposed.
   """
   face_index = np.asarray(views["face_index"])
   pixel_part = np.where(face_index >= 0,
                         face_segment[np.maximum(face_index, 0)], -1)
   intents = []
-  for k, part in enumerate(parts):
+  for k, (part, ok) in enumerate(zip(parts, graspable(parts, min_top_height))):
+    if not ok:
+      continue
     boxes, visibility = {}, {}
     for i, view in enumerate(camera.VIEW_NAMES):
       sel = pixel_part[i] == k
@@ -478,4 +521,5 @@ class GeometricProposer(proposals.Proposer):
       raise ValueError(f"views of {object_id!r} were rendered from another mesh "
                        "(face_index out of range)")
     self.last_face_segment = face_segment
-    return proposals_from_segments(face_segment, parts, views)
+    return proposals_from_segments(face_segment, parts, views,
+                                   min_top_height=self.cfg.geometric.min_top_height)

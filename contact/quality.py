@@ -66,8 +66,8 @@ def match_part(intent_part: str, part_names, raw_faces: np.ndarray,
   return int(np.bincount(labels).argmax()), "overlap"
 
 
-def segment_name_precision(face_segment: np.ndarray, segment_names, areas: np.ndarray,
-                           face_part: np.ndarray, part_names) -> dict[str, float]:
+def segment_name_match(face_segment: np.ndarray, segment_names, areas: np.ndarray,
+                       face_part: np.ndarray, part_names) -> dict[str, dict[str, float]]:
   """How well a segmentation's names point at the ground-truth parts.
 
   Args:
@@ -75,15 +75,19 @@ def segment_name_precision(face_segment: np.ndarray, segment_names, areas: np.nd
     areas: (F,) face areas; face_part: (F,) ground-truth part per face;
     part_names: the object's ground-truth part names.
   Returns:
-    {name shared by a segment and a ground-truth part: share of that segment's
-    area on the ground-truth part of the same name}.
+    {name shared by a segment and a ground-truth part: {"precision": share of
+    that segment's area on the ground-truth part of the same name, "recall":
+    share of that part's area inside the segment}}. A name given to several
+    segments scores the first of them.
   """
   out = {}
   for k, name in enumerate(segment_names):
-    if name in part_names:
+    if name in part_names and name not in out:
       sel = face_segment == k
-      hit = sel & (face_part == list(part_names).index(name))
-      out[name] = float(areas[hit].sum() / max(areas[sel].sum(), 1e-12))
+      gt = face_part == list(part_names).index(name)
+      hit = areas[sel & gt].sum()
+      out[name] = {"precision": float(hit / max(areas[sel].sum(), 1e-12)),
+                   "recall": float(hit / max(areas[gt].sum(), 1e-12))}
   return out
 
 

@@ -59,11 +59,18 @@ case "$job" in
   eval)  # RUN=runs/NAME: evaluates RUN/train/policy with RUN's saved train config
           # (extra --set args, e.g. eval.categories), without the pipeline's
           # stage checks: for a run folder whose objects were edited for a
-          # diagnosis (scripts/split_proxies.py)
+          # diagnosis (scripts/split_proxies.py). POLICY=DIR evaluates that
+          # exported policy (its own config) on RUN's rows instead, into
+          # RUN/eval_policy-<sha8>/: another run's policy on the same rows
     run=${RUN:?RUN=runs/NAME}
-    log "eval in $run"; timeout "${EVAL_S:-480}" python3 -m second_grasp_jax.cli eval \
-      --config "$run/train/config.json" --run-dir "$run" "$@" 2>&1 | tr '\r' '\n' \
+    if [ -n "${POLICY:-}" ]; then
+      args=(--policy "$POLICY"); src=$(python3 -c "import hashlib,sys; print(sys.argv[1] + '/eval_policy-' + hashlib.sha256(open(sys.argv[2] + '/policy.npz', 'rb').read()).hexdigest()[:8])" "$run" "$POLICY")
+    else
+      args=(--config "$run/train/config.json"); src=$run/eval
+    fi
+    log "eval in $run ${POLICY:+(policy $POLICY)}"; timeout "${EVAL_S:-480}" python3 -m second_grasp_jax.cli eval \
+      "${args[@]}" --run-dir "$run" "$@" 2>&1 | tr '\r' '\n' \
       | grep -v '^Module\|solver iterations\|warn_overflow' | tail -30
-    cp "$run"/eval/eval.json "$run"/eval/eval.md "$OUT/" 2>/dev/null || true ;;
+    cp "$src"/eval.json "$src"/eval.md "$OUT/" 2>/dev/null || true ;;
   *) echo "unknown job $job" >&2; exit 2 ;;
 esac

@@ -2,13 +2,16 @@
 
 For every object of an objects folder (procedural objects carry per-face
 labels, `face_part.npy`), runs `proposer_geometric.segment_mesh` and, for each
-ground-truth part name the proposer also uses, reports per category:
+ground-truth part name the proposer also uses, reports per category (over
+the parts it proposes: those whose top reaches `geometric.min_top_height`):
 
 - found: the share of objects on which a proposed part has that exact name;
 - precision: over those, the mean share of the named part's surface area that
   lies on the ground-truth part of the same name (1: asking for "handle"
-  sends the hand to the handle; 0: to another part;
-  `contact.quality.segment_name_precision`);
+  sends the hand to the handle; 0: to another part);
+- recall: over those, the mean share of the ground-truth part's area inside
+  the named part (1: all of the handle can be asked for; a blade cut in three
+  pieces scores a third; both from `contact.quality.segment_name_match`);
 
 and how many proposed parts are smaller than `geometric.min_part_fraction`.
 
@@ -40,7 +43,8 @@ def main(argv=None) -> int:
   wanted = set(filter(None, args.categories.split(",")))
   found = collections.defaultdict(list)     # (category, part) -> [0/1]
   precision = collections.defaultdict(list)  # (category, part) -> [p]
-  n_parts = n_small = 0
+  recall = collections.defaultdict(list)     # (category, part) -> [r]
+  n_parts = n_small = n_low = 0
   records = [r for r in objects.load_manifest(root).objects
              if not wanted or r.category in wanted]
   for i, rec in enumerate(records):
@@ -50,29 +54,34 @@ def main(argv=None) -> int:
       print(f"{rec.id}: skipped ({type(e).__name__}: {e})", file=sys.stderr)
       continue
     segment, parts = proposer_geometric.segment_mesh(mesh, cfg)
+    proposed = proposer_geometric.graspable(parts, cfg.min_top_height)
     n_parts += len(parts)
+    n_low += len(parts) - sum(proposed)
     n_small += sum(p["area_fraction"] < cfg.min_part_fraction for p in parts)
-    got = quality.segment_name_precision(segment, [p["name"] for p in parts],
+    names = [p["name"] if ok else None for p, ok in zip(parts, proposed)]
+    got = quality.segment_name_match(segment, names,
                                          np.asarray(mesh.area_faces), face_part,
                                          rec.part_names)
     for name in rec.part_names:
       found[(rec.category, name)].append(name in got)
       if name in got:
-        precision[(rec.category, name)].append(got[name])
+        precision[(rec.category, name)].append(got[name]["precision"])
+        recall[(rec.category, name)].append(got[name]["recall"])
     print(f"\r{i + 1}/{len(records)} objects", end="", file=sys.stderr, flush=True)
   print(file=sys.stderr)
-  print("| category | part | objects | found % | precision |")
-  print("|---|---|---|---|---|")
+  print("| category | part | objects | found % | precision | recall |")
+  print("|---|---|---|---|---|---|")
+  mean = lambda v: np.mean(v) if v else float("nan")
   for key in sorted(found):
-    p = precision[key]
-    print(f"| {key[0]} | {key[1]} | {len(found[key])} | "
-          f"{100 * np.mean(found[key]):.0f} | {np.mean(p) if p else float('nan'):.2f} |")
-  allp = [x for v in precision.values() for x in v]
-  allf = [x for v in found.values() for x in v]
+    print(f"| {key[0]} | {key[1]} | {len(found[key])} | {100 * np.mean(found[key]):.0f} | "
+          f"{mean(precision[key]):.2f} | {mean(recall[key]):.2f} |")
+  flat = lambda d: [x for v in d.values() for x in v]
+  allf = flat(found)
   print(f"\nall: found {100 * np.mean(allf):.1f} % of {len(allf)} (object, part) pairs, "
-        f"mean precision {np.mean(allp):.3f}")
-  print(f"proposed parts: {n_parts}, {n_small} under geometric.min_part_fraction "
-        f"({cfg.min_part_fraction:g} of the surface)")
+        f"mean precision {mean(flat(precision)):.3f}, mean recall {mean(flat(recall)):.3f}")
+  print(f"parts: {n_parts}, {n_small} under geometric.min_part_fraction "
+        f"({cfg.min_part_fraction:g} of the surface), {n_low} not proposed for their "
+        f"top under geometric.min_top_height ({100 * cfg.min_top_height:g} cm)")
   return 0
 
 

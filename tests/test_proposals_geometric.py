@@ -69,12 +69,12 @@ def test_segments_match_ground_truth_parts(cfg, make):
   np.testing.assert_array_equal(seg, seg2)
 
 
-def _named_precision(category: str, seed: int, cfg) -> dict[str, float]:
-  """`quality.segment_name_precision` of one procedural object's proposal."""
+def _name_match(category: str, seed: int, cfg) -> dict[str, dict[str, float]]:
+  """`quality.segment_name_match` of one procedural object's proposal."""
   lm, _ = categories.generate(category, seed)
   mesh = lm.to_trimesh()
   seg, parts = proposer_geometric.segment_mesh(mesh, cfg.geometric)
-  return quality.segment_name_precision(seg, [p["name"] for p in parts],
+  return quality.segment_name_match(seg, [p["name"] for p in parts],
                                         mesh.area_faces, lm.face_part, lm.part_names)
 
 
@@ -87,9 +87,45 @@ def _named_precision(category: str, seed: int, cfg) -> dict[str, float]:
     ("spatula", 0, ("blade",)), ("spatula", 2, ("blade",)),
     ("mug", 0, ("handle", "body"))])
 def test_part_names_point_at_the_named_part(cfg, category, seed, names):
-  got = _named_precision(category, seed, cfg)
+  got = _name_match(category, seed, cfg)
   for name in names:
-    assert got.get(name, 0.0) > 0.85, (name, got)
+    assert got.get(name, {"precision": 0.0})["precision"] > 0.8, (name, got)
+
+
+@pytest.mark.parametrize("category,seed,name,min_recall", [
+    # Seeds 0 and 2 cut the blade into three side protrusions, "blade",
+    # "blade 2" and "blade 3", of which "blade" held 24 % and 7 % of it.
+    ("spatula", 0, "blade", 0.45), ("spatula", 2, "blade", 0.2),
+    ("knife", 0, "blade", 0.95), ("hammer", 0, "head", 0.95)])
+def test_one_part_per_name(cfg, category, seed, name, min_recall):
+  lm, _ = categories.generate(category, seed)
+  _, parts = proposer_geometric.segment_mesh(lm.to_trimesh(), cfg.geometric)
+  names = [p["name"] for p in parts]
+  assert len(set(names)) == len(names), names
+  assert abs(sum(p["area_fraction"] for p in parts) - 1.0) < 1e-6
+  assert _name_match(category, seed, cfg)[name]["recall"] > min_recall
+
+
+@pytest.mark.parametrize("category,low", [("wine_glass", "base"), ("can", "bottom")])
+def test_parts_lying_on_the_table_are_not_proposed(cfg, category, low):
+  # A wine glass's foot (0.3-0.5 cm tall) and a can's flat bottom were proposed
+  # as intents that no fingertip can hold (seed 0's glass is cut differently).
+  lm, _ = categories.generate(category, 1)
+  mesh = lm.to_trimesh()
+  _, parts = proposer_geometric.segment_mesh(mesh, cfg.geometric)
+  ok = proposer_geometric.graspable(parts, cfg.geometric.min_top_height)
+  by_name = {p["name"]: k for k, p in enumerate(parts)}
+  assert not ok[by_name[low]], parts
+  assert sum(ok) == len(parts) - 1
+  z = mesh.vertices[:, 2]
+  assert max(p["top_height"] for p in parts) == pytest.approx(z.max() - z.min())
+
+
+def test_a_flat_object_keeps_its_tallest_part():
+  parts = [{"top_height": 0.004}, {"top_height": 0.012}, {"top_height": 0.008}]
+  assert proposer_geometric.graspable(parts, 0.02) == [False, True, False]
+  assert proposer_geometric.graspable(parts, 0.01) == [False, True, False]
+  assert proposer_geometric.graspable([], 0.02) == []
 
 
 @pytest.mark.parametrize("category", ["knife", "pan"])

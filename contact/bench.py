@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import pathlib
 import sys
 import time
@@ -253,6 +254,23 @@ def _cpu_count() -> int:
       os.cpu_count() or 0)
 
 
+def keep_other_devices(result: dict, previous: dict | None) -> dict:
+  """`result` with the batched-SGCR rows of devices it did not measure taken
+  from `previous` (an earlier contact.json), so a CPU rerun keeps a GPU row.
+
+  A kept row gets a `source` note when it has none; `gpu_objects_per_s` comes
+  from the kept GPU row when this run measured no GPU.
+  """
+  out = dict(result, sgcr_batched=dict(result["sgcr_batched"]))
+  for dev, t in ((previous or {}).get("sgcr_batched") or {}).items():
+    if dev not in out["sgcr_batched"] and t:
+      out["sgcr_batched"][dev] = dict(
+          t, source=t.get("source", "kept from an earlier run of this bench"))
+      if out.get("gpu_objects_per_s") is None and dev.startswith("gpu"):
+        out["gpu_objects_per_s"] = t["objects_per_s"]
+  return out
+
+
 def markdown(result: dict) -> str:
   """The benchmark table (docs/benchmarks/contact.md)."""
   hw = result["hardware"]
@@ -298,6 +316,14 @@ def markdown(result: dict) -> str:
     if t:
       lines.append(f"| {dev} | {t['batch_objects']} | {t['objects_per_s']:.1f} | "
                    f"{t['rows_per_s']:.1f} | {t['compile_s']:.1f} |")
+  kept = [(dev, t["source"]) for dev, t in result["sgcr_batched"].items()
+          if t and t.get("source")]
+  if kept:
+    lines.append("")
+    lines += [f"- `{dev}` (not this run): {src}." for dev, src in kept]
+  if result.get("gpu_objects_per_s"):
+    lines += ["", f"Target: at least 50 objects/s on one H100; batched SGCR gives "
+              f"{result['gpu_objects_per_s']:.0f} on the GPU row."]
   q = result["quality"]["geometric"]["name"]["summary"]
   lines += [
       "",
@@ -320,7 +346,10 @@ def markdown(result: dict) -> str:
       "pairs within 0.3 of the object's size (the appendix's wording): fewer "
       "components, lower IoU.",
       "- GPU figures come from the same command on a GPU machine (the JSON's "
-      "`sgcr_batched` is keyed by device).",
+      "`sgcr_batched` is keyed by device; a rerun keeps the other devices' rows).",
+      "",
+      "How the geometric proposer's part names match the ground-truth parts "
+      "(`scripts/part_names.py`): docs/benchmarks/part_names.md.",
   ]
   return "\n".join(lines) + "\n"
 
@@ -358,6 +387,8 @@ def main(argv=None) -> int:
                      args.box_noise, args.overrides)
   out = pathlib.Path(args.out or REPO / "docs" / "results" / "contact.json")
   md = pathlib.Path(args.md or REPO / "docs" / "benchmarks" / "contact.md")
+  previous = json.loads(out.read_text()) if out.exists() else None
+  result = keep_other_devices(result, previous)
   io.write_json(out, result)
   io.write_text(md, markdown(result))
   print(markdown(result))

@@ -49,6 +49,9 @@ fi
 #                   24.5-minute policy, for an eval-only test
 #   runs/gpu_split  the preset's stages with objects.collision_split_min_gain=0.05
 #   runs/gpu_split_ft  the same stages + the 24.5-minute checkpoint in init/
+# A folder made by an older proposer fails the pipeline's stage checks once a
+# contact setting was added (geometric.min_top_height, eleventh session): move
+# it aside (the CPU box keeps its old ones in runs/old/) and rerun this script.
 if [ ! -d runs/gpu_cut ]; then
   copy_stages runs/gpu runs/gpu_cut
   mkdir -p runs/gpu_cut/train

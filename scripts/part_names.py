@@ -13,7 +13,8 @@ the parts it proposes: those whose top reaches `geometric.min_top_height`):
   the named part (1: all of the handle can be asked for; a blade cut in three
   pieces scores a third; both from `contact.quality.segment_name_match`);
 
-and how many proposed parts are smaller than `geometric.min_part_fraction`.
+and how many parts are smaller than `geometric.min_part_fraction`, or not
+proposed for lying on the table (their top under `geometric.min_top_height`).
 
 Segmentation only: the names of the contact maps' rows are these names, and
 their points are these segments' visible faces.
@@ -44,6 +45,7 @@ def main(argv=None) -> int:
   found = collections.defaultdict(list)     # (category, part) -> [0/1]
   precision = collections.defaultdict(list)  # (category, part) -> [p]
   recall = collections.defaultdict(list)     # (category, part) -> [r]
+  low = collections.defaultdict(list)  # (category, proposer's name) -> [top m]
   n_parts = n_small = n_low = 0
   records = [r for r in objects.load_manifest(root).objects
              if not wanted or r.category in wanted]
@@ -57,6 +59,9 @@ def main(argv=None) -> int:
     proposed = proposer_geometric.graspable(parts, cfg.min_top_height)
     n_parts += len(parts)
     n_low += len(parts) - sum(proposed)
+    for p, ok in zip(parts, proposed):
+      if not ok:
+        low[(rec.category, p["name"])].append(p["top_height"])
     n_small += sum(p["area_fraction"] < cfg.min_part_fraction for p in parts)
     names = [p["name"] if ok else None for p, ok in zip(parts, proposed)]
     got = quality.segment_name_match(segment, names,
@@ -82,6 +87,9 @@ def main(argv=None) -> int:
   print(f"parts: {n_parts}, {n_small} under geometric.min_part_fraction "
         f"({cfg.min_part_fraction:g} of the surface), {n_low} not proposed for their "
         f"top under geometric.min_top_height ({100 * cfg.min_top_height:g} cm)")
+  for (category, name), tops in sorted(low.items()):
+    print(f"  not proposed: {category} {name!r} x{len(tops)}, top "
+          f"{100 * min(tops):.1f}-{100 * max(tops):.1f} cm")
   return 0
 
 

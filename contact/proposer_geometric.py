@@ -362,13 +362,20 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   return face_segment, parts
 
 
+# m: a long main part wider than this (the larger cross-section extent) is a
+# body, not a handle a hand wraps: on the gpu preset's objects the long main
+# parts of bottles and spray bottles are 5.6-8.0 cm across, those of hammers,
+# knives, screwdrivers and spatulas 1.6-3.3 cm.
+MAX_HANDLE_WIDTH = 0.05
+
+
 def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
   """Names parts in place by shape and position along the slicing axis."""
   slices = [k for k, p in enumerate(parts) if p["kind"] == "slice"]
   n = len(slices)
   body = parts[main]
   elongated = lambda p: p.get("length", 0) > 2.5 * max(p.get("width", 1), 1e-9)
-  body_elongated = elongated(body)
+  body_elongated = elongated(body) and body["width"] < MAX_HANDLE_WIDTH
   wider = [k for k in slices if parts[k]["width"] > 1.3 * body["width"]]
   protrusions = [p for p in parts if p["kind"] == "protrusion"]
   tool_protrusions = body_elongated and bool(protrusions)
@@ -407,6 +414,8 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
             and below["length"] < 0.5 * body["length"] else "neck"
       elif p["length"] > 2.5 * max(p["width"], 1e-9):
         p["name"] = "shaft" if body_elongated else "handle"
+      elif top and vertical and slices[pos - 1] == main:
+        p["name"] = "lid"  # a kettle's lid sits on its body; a bottle's cap on a neck
       else:
         p["name"] = "cap" if top else "tip" if body_elongated else "base"
       if at_end and pos > 0 and parts[slices[pos - 1]]["width"] < 0.77 * body["width"]:

@@ -85,7 +85,10 @@ def _name_match(category: str, seed: int, cfg) -> dict[str, dict[str, float]]:
     # A spatula sliced as one long part with its blade as protrusions (seeds 0
     # and 2 named the blade "handle", "spout", "nozzle").
     ("spatula", 0, ("blade",)), ("spatula", 2, ("blade",)),
-    ("mug", 0, ("handle", "body"))])
+    ("mug", 0, ("handle", "body")),
+    # A tall bottle's body was called "handle" (seeds 1 and 3) and a kettle's
+    # lid "cap" (all four seeds 0-3).
+    ("bottle", 1, ("body",)), ("bottle", 3, ("body",)), ("kettle", 0, ("lid",))])
 def test_part_names_point_at_the_named_part(cfg, category, seed, names):
   got = _name_match(category, seed, cfg)
   for name in names:

@@ -259,11 +259,12 @@ def keep_other_devices(result: dict, previous: dict | None) -> dict:
   from `previous` (an earlier contact.json), so a CPU rerun keeps a GPU row.
 
   A kept row gets a `source` note when it has none; `gpu_objects_per_s` comes
-  from the kept GPU row when this run measured no GPU.
+  from the kept GPU row when this run measured no GPU. Each row records its
+  own batch size; rows of other settings are kept as they are.
   """
   out = dict(result, sgcr_batched=dict(result["sgcr_batched"]))
   for dev, t in ((previous or {}).get("sgcr_batched") or {}).items():
-    if dev not in out["sgcr_batched"] and t:
+    if not out["sgcr_batched"].get(dev) and t:  # unmeasured, or failed this run
       out["sgcr_batched"][dev] = dict(
           t, source=t.get("source", "kept from an earlier run of this bench"))
       if out.get("gpu_objects_per_s") is None and dev.startswith("gpu"):
@@ -387,7 +388,12 @@ def main(argv=None) -> int:
                      args.box_noise, args.overrides)
   out = pathlib.Path(args.out or REPO / "docs" / "results" / "contact.json")
   md = pathlib.Path(args.md or REPO / "docs" / "benchmarks" / "contact.md")
-  previous = json.loads(out.read_text()) if out.exists() else None
+  previous = None
+  if out.exists():
+    try:
+      previous = json.loads(out.read_text())
+    except (OSError, ValueError) as e:  # the new results still get written
+      print(f"warning: {out} unreadable ({e}); other devices' rows not kept")
   result = keep_other_devices(result, previous)
   io.write_json(out, result)
   io.write_text(md, markdown(result))

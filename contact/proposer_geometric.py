@@ -418,7 +418,10 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
         p["name"] = "lid"  # a kettle's lid sits on its body; a bottle's cap on a neck
       else:
         p["name"] = "cap" if top else "tip" if body_elongated else "base"
-      if at_end and pos > 0 and parts[slices[pos - 1]]["width"] < 0.77 * body["width"]:
+      # An end piece past a narrow one is a tip or a cap, unless it is long
+      # itself (a screwdriver's shaft past the handle's narrowing).
+      if (at_end and pos > 0 and not elongated(p)
+          and parts[slices[pos - 1]]["width"] < 0.77 * body["width"]):
         p["name"] = "tip" if body_elongated else "cap"
     else:
       p["name"] = ("lid" if top and vertical else "base" if pos == 0 and vertical
@@ -447,19 +450,23 @@ def _merge_same_names(face_segment: np.ndarray, parts: list[dict]
     and the other fields from the largest piece).
   """
   first: dict[str, int] = {}
-  merged: list[dict] = []
+  largest: list[dict] = []  # per merged part, its largest piece
+  totals: list[dict] = []   # per merged part, the summed / maxed fields
   new_index = np.zeros(len(parts), np.int32)
   for k, p in enumerate(parts):
-    j = first.setdefault(p["name"], len(merged))
+    j = first.setdefault(p["name"], len(largest))
     new_index[k] = j
-    if j == len(merged):
-      merged.append(dict(p))
+    if j == len(largest):
+      largest.append(p)
+      totals.append({f: p[f] for f in ("area_fraction", "strength", "top_height")})
       continue
-    m = merged[j]
-    keep = p if p["area_fraction"] > m["area_fraction"] else m
-    merged[j] = dict(keep, area_fraction=m["area_fraction"] + p["area_fraction"],
-                     strength=max(m["strength"], p["strength"]),
-                     top_height=max(m["top_height"], p["top_height"]))
+    if p["area_fraction"] > largest[j]["area_fraction"]:
+      largest[j] = p
+    t = totals[j]
+    t.update(area_fraction=t["area_fraction"] + p["area_fraction"],
+             strength=max(t["strength"], p["strength"]),
+             top_height=max(t["top_height"], p["top_height"]))
+  merged = [dict(big, **t) for big, t in zip(largest, totals)]
   return new_index[face_segment], merged
 
 

@@ -7,8 +7,9 @@ cycling through the categories with increasing seeds; no collision geometry is
 built, so only this stage is timed). Per object it times the ray-cast render of
 the four views, the geometric proposer and the masks (GrabCut, with its fallback
 rate), and scores the proposer's parts against the ground-truth labels (mean
-over ground-truth parts of the best area IoU with any proposed part). The issue
-asks for 1,000 objects: the measured per-object time is extrapolated to 1,000
+over ground-truth parts of the best area IoU with any part of its
+segmentation, parts it does not propose for lying on the table included). The
+issue asks for 1,000 objects: the measured per-object time is extrapolated to 1,000
 and the JSON says so. Writes docs/results/render.json and
 docs/benchmarks/render.md.
 """
@@ -142,9 +143,10 @@ def _markdown(result: dict) -> str:
                  "per-object means (stated in docs/results/render.json)")
             + "; the render "
             "itself is deterministic Embree ray casting (one ray per pixel). Part "
-            "IoU: for each ground-truth part, the best area IoU with any proposed "
-            "part, averaged (labels used only for this score, never by the "
-            "proposer). GrabCut fallback rate (box ∩ silhouette used instead): "
+            "IoU: for each ground-truth part, the best area IoU with any part of "
+            "the proposer's segmentation (parts not proposed for lying on the "
+            "table included), averaged (labels used only for this score, never "
+            "by the proposer). GrabCut fallback rate (box ∩ silhouette used instead): "
             + ", ".join(f"{r['grabcut_fallback_rate']:.0%} at {r['resolution'][0]}"
                         for r in result["runs"]) + "."]
   return "\n".join(lines) + "\n"

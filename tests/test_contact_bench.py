@@ -28,3 +28,7 @@ def test_a_kept_row_without_a_source_says_so():
                                     previous)
   assert "earlier run" in merged["sgcr_batched"]["gpu:X"]["source"]
   assert "gpu:Y" not in merged["sgcr_batched"]  # an empty (failed) row is dropped
+  # A row that failed this run ({}) gives way to the earlier good one.
+  again = bench.keep_other_devices({"sgcr_batched": {"gpu:X": {}}, "gpu_objects_per_s": None},
+                                   previous)
+  assert again["sgcr_batched"]["gpu:X"]["objects_per_s"] == 10.0

@@ -88,7 +88,9 @@ def _name_match(category: str, seed: int, cfg) -> dict[str, dict[str, float]]:
     ("mug", 0, ("handle", "body")),
     # A tall bottle's body was called "handle" (seeds 1 and 3) and a kettle's
     # lid "cap" (all four seeds 0-3).
-    ("bottle", 1, ("body",)), ("bottle", 3, ("body",)), ("kettle", 0, ("lid",))])
+    ("bottle", 1, ("body",)), ("bottle", 3, ("body",)), ("kettle", 0, ("lid",)),
+    # A screwdriver's shaft past the handle's narrowing was called "tip".
+    ("screwdriver", 1, ("handle", "shaft")), ("screwdriver", 2, ("shaft",))])
 def test_part_names_point_at_the_named_part(cfg, category, seed, names):
   got = _name_match(category, seed, cfg)
   for name in names:
@@ -102,10 +104,13 @@ def test_part_names_point_at_the_named_part(cfg, category, seed, names):
     ("knife", 0, "blade", 0.95), ("hammer", 0, "head", 0.95)])
 def test_one_part_per_name(cfg, category, seed, name, min_recall):
   lm, _ = categories.generate(category, seed)
-  _, parts = proposer_geometric.segment_mesh(lm.to_trimesh(), cfg.geometric)
-  names = [p["name"] for p in parts]
-  assert len(set(names)) == len(names), names
-  assert abs(sum(p["area_fraction"] for p in parts) - 1.0) < 1e-6
+  mesh = lm.to_trimesh()
+  seg, parts = proposer_geometric.segment_mesh(mesh, cfg.geometric)
+  areas = mesh.area_faces
+  # The merged parts still cover the surface, and their fields match their faces.
+  assert sorted(set(seg.tolist())) == list(range(len(parts)))
+  for k, p in enumerate(parts):
+    assert p["area_fraction"] == pytest.approx(areas[seg == k].sum() / areas.sum())
   assert _name_match(category, seed, cfg)[name]["recall"] > min_recall
 
 
@@ -122,6 +127,21 @@ def test_parts_lying_on_the_table_are_not_proposed(cfg, category, low):
   assert sum(ok) == len(parts) - 1
   z = mesh.vertices[:, 2]
   assert max(p["top_height"] for p in parts) == pytest.approx(z.max() - z.min())
+
+
+def test_parts_lying_on_the_table_get_no_intent():
+  # Two parts, one per face half; every pixel of all four views sees both.
+  face_segment = np.array([0, 0, 1, 1])
+  parts = [{"name": "base", "kind": "slice", "strength": 0.5, "area_fraction": 0.5,
+            "top_height": 0.005},
+           {"name": "body", "kind": "slice", "strength": 0.5, "area_fraction": 0.5,
+            "top_height": 0.08}]
+  face_index = np.tile(np.repeat(np.arange(4), 16)[None, :, None], (4, 1, 16))
+  views = {"face_index": face_index}
+  names = lambda h: [i["part"] for i in proposer_geometric.proposals_from_segments(
+      face_segment, parts, views, min_top_height=h)["intents"]]
+  assert names(0.0) == ["base", "body"]
+  assert names(0.02) == ["body"]
 
 
 def test_a_flat_object_keeps_its_tallest_part():
@@ -271,3 +291,17 @@ def test_sam2_builder_uses_the_documented_api(monkeypatch, tmp_path, mug):
   _, _, views = mug
   masks = seg.segment_intents(views, [{"boxes": {"back": [10, 10, 60, 60]}}])
   assert masks[0, 1].any() and not masks[0, [0, 2, 3]].any()
+
+
+def test_merged_parts_take_the_largest_piece_and_sum_areas():
+  part = lambda name, kind, area, top: {"name": name, "kind": kind, "strength": area,
+                                        "area_fraction": area, "top_height": top}
+  parts = [part("blade", "slice", 0.1, 0.01), part("handle", "slice", 0.3, 0.02),
+           part("blade", "cap", 0.09, 0.05), part("blade", "protrusion", 0.15, 0.03)]
+  seg, merged = proposer_geometric._merge_same_names(np.arange(4), parts)
+  np.testing.assert_array_equal(seg, [0, 1, 0, 0])
+  blade = merged[0]
+  # The 0.15 piece is the largest, though smaller than the 0.19 merged before it.
+  assert blade["kind"] == "protrusion" and blade["area_fraction"] == pytest.approx(0.34)
+  assert blade["strength"] == 0.15 and blade["top_height"] == 0.05
+  assert [p["name"] for p in merged] == ["blade", "handle"]

@@ -55,8 +55,9 @@ def default_config() -> config_lib.ConfigDict:
           "slices": 24,               # principal-axis profile resolution
           "jump_ratio": 0.12,         # relative radius jump that cuts a part
           # m above the object's lowest point that a part's top must reach to
-          # be proposed: a fingertip (about 2 cm across) cannot hold a foot
-          # ring or flat bottom lying on the table (a wine glass's 0.4 cm base)
+          # be proposed: a fingertip (the Shadow hand's finger capsules are
+          # 1.8 cm across) cannot hold a foot ring or flat bottom lying on the
+          # table (a wine glass's 0.3-0.5 cm base)
           "min_top_height": 0.02,
           "seed": 0,
       },

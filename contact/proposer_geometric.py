@@ -412,7 +412,7 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
         below = parts[slices[pos - 1]]
         p["name"] = "stem" if below["width"] > 2 * p["width"] and pos - 1 == 0 \
             and below["length"] < 0.5 * body["length"] else "neck"
-      elif p["length"] > 2.5 * max(p["width"], 1e-9):
+      elif elongated(p):
         p["name"] = "shaft" if body_elongated else "handle"
       elif top and vertical and slices[pos - 1] == main:
         p["name"] = "lid"  # a kettle's lid sits on its body; a bottle's cap on a neck

@@ -63,14 +63,13 @@ case "$job" in
           # exported policy (its own config) on RUN's rows instead, into
           # RUN/eval_policy-<sha8>/: another run's policy on the same rows
     run=${RUN:?RUN=runs/NAME}
-    if [ -n "${POLICY:-}" ]; then
-      args=(--policy "$POLICY"); src=$(python3 -c "import hashlib,sys; print(sys.argv[1] + '/eval_policy-' + hashlib.sha256(open(sys.argv[2] + '/policy.npz', 'rb').read()).hexdigest()[:8])" "$run" "$POLICY")
-    else
-      args=(--config "$run/train/config.json"); src=$run/eval
-    fi
+    if [ -n "${POLICY:-}" ]; then args=(--policy "$POLICY")
+    else args=(--config "$run/train/config.json"); fi
     log "eval in $run ${POLICY:+(policy $POLICY)}"; timeout "${EVAL_S:-480}" python3 -m second_grasp_jax.cli eval \
       "${args[@]}" --run-dir "$run" "$@" 2>&1 | tr '\r' '\n' \
       | grep -v '^Module\|solver iterations\|warn_overflow' | tail -30
+    # the eval CLI names the folder (eval/, or eval_policy-<sha8>/ for POLICY)
+    src=$run/eval; [ -n "${POLICY:-}" ] && src=$(ls -td "$run"/eval_policy-* 2>/dev/null | head -1)
     cp "$src"/eval.json "$src"/eval.md "$OUT/" 2>/dev/null || true ;;
   *) echo "unknown job $job" >&2; exit 2 ;;
 esac

@@ -144,6 +144,16 @@ def _circle_fit(q: np.ndarray, iters: int = 4) -> tuple[np.ndarray, float, float
   return centre, radius, inliers
 
 
+def _roundness(q: np.ndarray) -> float:
+  """Share of 2D cross-section points (N, 2) within 10 % of a fitted circle's
+  radius: about 1 for a round body, well under for a box or a spray head."""
+  if len(q) < 8:
+    return 0.0
+  centre, radius, _ = _circle_fit(q)
+  r = np.linalg.norm(q - centre, axis=1)
+  return float(np.mean(np.abs(r - radius) < 0.1 * max(radius, 1e-9)))
+
+
 def _protrusions(mesh, points, normals, centroids, areas, cfg):
   """Connected patches standing out from an upright round body.
 
@@ -330,7 +340,9 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
                  for s in range(lo, hi) if (bin_pts == s).sum() >= 8]
     ext = np.median(per_slice, 0) if per_slice else np.ones(2) * 1e-6
     part.update(width=float(ext[0]), length=(hi - lo) * slice_len,
-                flatness=float(ext[1] / max(ext[0], 1e-9)))
+                flatness=float(ext[1] / max(ext[0], 1e-9)),
+                roundness=float(np.median([_roundness(q_pts[bin_pts == s])
+                                           for s in range(lo, hi)])))
   slice_area = [areas[(face_segment == k) & ~in_protrusion].sum()
                 for k in range(len(parts))]
   main = int(np.argmax(slice_area))
@@ -367,6 +379,10 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
 # parts of bottles and spray bottles are 5.6-8.0 cm across, those of hammers,
 # knives, screwdrivers and spatulas 1.6-3.3 cm.
 MAX_HANDLE_WIDTH = 0.05
+# A main part whose cross-sections are this round (`_roundness`, median over
+# its slices) is a round body: 0.95-1.0 for bottles, cans, jars, kettles and
+# spray bottles on the gpu preset's objects, about 0.5 for boxes.
+ROUND = 0.9
 
 
 def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
@@ -376,6 +392,7 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
   body = parts[main]
   elongated = lambda p: p.get("length", 0) > 2.5 * max(p.get("width", 1), 1e-9)
   body_elongated = elongated(body) and body["width"] < MAX_HANDLE_WIDTH
+  round_body = body.get("roundness", 0.0) >= ROUND
   wider = [k for k in slices if parts[k]["width"] > 1.3 * body["width"]]
   protrusions = [p for p in parts if p["kind"] == "protrusion"]
   tool_protrusions = body_elongated and bool(protrusions)
@@ -413,7 +430,10 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
         p["name"] = "stem" if below["width"] > 2 * p["width"] and pos - 1 == 0 \
             and below["length"] < 0.5 * body["length"] else "neck"
       elif elongated(p):
-        p["name"] = "shaft" if body_elongated else "handle"
+        # A long narrow piece under a standing round body is what it stands
+        # on (a wine glass's stem, its flat foot merged in), not a handle.
+        p["name"] = ("shaft" if body_elongated else
+                     "stem" if vertical and k < main and round_body else "handle")
       elif top and vertical and slices[pos - 1] == main:
         p["name"] = "lid"  # a kettle's lid sits on its body; a bottle's cap on a neck
       else:
@@ -426,6 +446,20 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
     else:
       p["name"] = ("lid" if top and vertical else "base" if pos == 0 and vertical
                    else "middle" if 0 < pos < n - 1 else "end")
+  if vertical and not body_elongated:
+    main_pos = slices.index(main)
+    # A vessel on a stem (a wine glass) is a bowl, the narrowing between the
+    # stem and the widest part included.
+    stems = [pos for pos, k in enumerate(slices) if parts[k]["name"] == "stem"]
+    if stems and stems[0] < main_pos and round_body:
+      for k in slices[stems[0] + 1:main_pos + 1]:
+        parts[k]["name"] = "bowl"
+    # A flat top piece on a round body (a spray bottle's head, flat across
+    # its trigger and outlet) is its nozzle; lids and caps are round.
+    if round_body:
+      for k in slices[main_pos + 1:]:
+        if parts[k]["flatness"] < 0.5:
+          parts[k]["name"] = "nozzle"
   for j, p in enumerate(protrusions):
     # Off a long thin main part (a spatula's handle) a protrusion is the
     # tool's working end, not a second handle.

@@ -90,11 +90,29 @@ def _name_match(category: str, seed: int, cfg) -> dict[str, dict[str, float]]:
     # lid "cap" (all four seeds 0-3).
     ("bottle", 1, ("body",)), ("bottle", 3, ("body",)), ("kettle", 0, ("lid",)),
     # A screwdriver's shaft past the handle's narrowing was called "tip".
-    ("screwdriver", 1, ("handle", "shaft")), ("screwdriver", 2, ("shaft",))])
+    ("screwdriver", 1, ("handle", "shaft")), ("screwdriver", 2, ("shaft",)),
+    # A wine glass's bowl was "body" and "neck"; a spray bottle's head "lid".
+    ("wine_glass", 1, ("bowl", "stem")), ("spray_bottle", 2, ("nozzle",))])
 def test_part_names_point_at_the_named_part(cfg, category, seed, names):
   got = _name_match(category, seed, cfg)
   for name in names:
     assert got.get(name, {"precision": 0.0})["precision"] > 0.8, (name, got)
+
+
+@pytest.mark.parametrize("category,seed", [
+    # The gpu preset's box_0000: a flat top slice (its lid) on a square body
+    # (roundness 0.52), which the nozzle rule without its roundness test named
+    # "nozzle".
+    ("box", 2905613291),
+    ("box", 0), ("jar", 0), ("jar", 1), ("bottle", 0), ("kettle", 0)])
+def test_round_lids_and_boxes_are_no_nozzle_or_bowl(cfg, category, seed):
+  # The nozzle rule wants a round body under a flat top piece, the bowl rule a
+  # round body on a stem: a box's flat lid slice and round lids and caps are
+  # neither.
+  lm, _ = categories.generate(category, seed)
+  _, parts = proposer_geometric.segment_mesh(lm.to_trimesh(), cfg.geometric)
+  names = {p["name"] for p in parts}
+  assert not names & {"nozzle", "bowl", "stem"}, (category, seed, names)
 
 
 @pytest.mark.parametrize("category,seed,name,min_recall", [

@@ -307,7 +307,14 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
     candidates.append((sum(strengths), max(strengths, default=0.0), axis, others,
                        t, cuts, strengths))
   vertical = [c for c in candidates if abs(c[2][2]) > 0.8 and c[1] >= np.log(1.4)]
-  best = vertical[0] if vertical else max(candidates, key=lambda c: c[0])
+  # An elongated object (a flashlight, standing or lying) is cut along its
+  # length only: across a round cross-section the chords shrink to nothing at
+  # both ends, which reads as strong cuts that slice off its sides.
+  ext = np.ptp((pts - mean) @ axes.T, axis=0)
+  if ext[0] > ELONGATION * max(ext[1], ext[2]):
+    best = candidates[0]
+  else:
+    best = vertical[0] if vertical else max(candidates, key=lambda c: c[0])
   _, _, axis, others, t, cuts, strengths = best
   bins = np.linspace(t.min() - 1e-9, t.max() + 1e-9, cfg.slices + 1)
   bounds = [0] + [c + 1 for c in cuts] + [cfg.slices]
@@ -374,6 +381,10 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   return face_segment, parts
 
 
+# An object this many times longer along its major axis than across is sliced
+# along that axis only (`segment_mesh`).
+ELONGATION = 2.5
+
 # m: a long main part wider than this (the larger cross-section extent) is a
 # body, not a handle a hand wraps: on the gpu preset's objects the long main
 # parts of bottles and spray bottles are 5.6-8.0 cm across, those of hammers,
@@ -396,6 +407,14 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
   wider = [k for k in slices if parts[k]["width"] > 1.3 * body["width"]]
   protrusions = [p for p in parts if p["kind"] == "protrusion"]
   tool_protrusions = body_elongated and bool(protrusions)
+  # A round tube ending in a wider round piece (a flashlight and its head) is
+  # a body, not a handle: a hammer's handle and head are not round.
+  round_head = None
+  if body_elongated and round_body:
+    ends = [k for k in (slices[0], slices[-1]) if k != main
+            and parts[k].get("roundness", 0.0) >= ROUND
+            and parts[k]["width"] > 1.1 * body["width"]]
+    round_head = max(ends, key=lambda k: parts[k]["width"], default=None)
   # A knife's blade can hold more surface than its handle: a flat elongated main
   # part is a blade when a rounder elongated part (the handle) lies beside it.
   handle = None
@@ -409,11 +428,15 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
     top = pos == n - 1
     if k == main:
       p["name"] = ("blade" if handle is not None else
+                   "body" if round_head is not None else
                    "handle" if body_elongated and (wider or n > 1 or tool_protrusions)
                    else "body")
       continue
     if k == handle:
       p["name"] = "handle"
+      continue
+    if k == round_head:
+      p["name"] = "head"
       continue
     if handle is not None and p["flatness"] < 0.2:
       p["name"] = "tip"  # the blade's narrowing end

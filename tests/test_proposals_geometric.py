@@ -92,7 +92,12 @@ def _name_match(category: str, seed: int, cfg) -> dict[str, dict[str, float]]:
     # A screwdriver's shaft past the handle's narrowing was called "tip".
     ("screwdriver", 1, ("handle", "shaft")), ("screwdriver", 2, ("shaft",)),
     # A wine glass's bowl was "body" and "neck"; a spray bottle's head "lid".
-    ("wine_glass", 1, ("bowl", "stem")), ("spray_bottle", 2, ("nozzle",))])
+    ("wine_glass", 1, ("bowl", "stem")), ("spray_bottle", 2, ("nozzle",)),
+    # A standing flashlight was cut across its axis (its head's sides called
+    # "base" and "cap"); it is cut along it, its round tube named "body" and
+    # not "handle", which a hammer's (not round) handle stays.
+    ("flashlight", 1, ("body", "head")), ("flashlight", 3, ("body", "head")),
+    ("hammer", 1, ("handle", "head"))])
 def test_part_names_point_at_the_named_part(cfg, category, seed, names):
   got = _name_match(category, seed, cfg)
   for name in names:

@@ -13,8 +13,9 @@ The mesh is cut into at most `max_parts` candidate parts by three cues:
 3. End caps: an object that is still one part is split into its side and the
    flat caps at its ends (a can's top and bottom).
 
-Parts are named by shape and position (body, handle, head, neck, cap, stem, base,
-lid, blade, shaft, tip, spout, top, bottom). Per-view boxes come from projecting
+An object much longer than it is wide (a flashlight) is sliced along its length
+only. Parts are named by shape and position (body, handle, head, neck, cap,
+stem, bowl, base, lid, blade, shaft, tip, spout, nozzle, top, bottom). Per-view boxes come from projecting
 each part's faces into the rendered views through `face_index` (which face every
 pixel sees), so a box covers only the visible pixels of that part.
 """
@@ -119,9 +120,10 @@ def _face_adjacency_components(mesh: trimesh.Trimesh, faces: np.ndarray):
   return [faces[labels == k] for k in range(n)]
 
 
-def _circle_fit(q: np.ndarray, iters: int = 4) -> tuple[np.ndarray, float, float]:
+def _circle_fit(q: np.ndarray, iters: int = 4, tol: float = 0.2
+                ) -> tuple[np.ndarray, float, float]:
   """Trimmed algebraic (Kasa) circle fit of 2D points: (centre (2,), radius,
-  fraction of the points within 20 % of the radius).
+  fraction of the points within `tol` (20 %) of the radius).
 
   Points far off the current circle (a handle beside a body) are dropped and the
   fit repeated, so the centre follows the majority, round part.
@@ -140,18 +142,14 @@ def _circle_fit(q: np.ndarray, iters: int = 4) -> tuple[np.ndarray, float, float
       break
     keep = new_keep
   r = np.linalg.norm(q - centre, axis=1)
-  inliers = float(np.mean(np.abs(r - radius) < 0.2 * max(radius, 1e-9)))
+  inliers = float(np.mean(np.abs(r - radius) < tol * max(radius, 1e-9)))
   return centre, radius, inliers
 
 
 def _roundness(q: np.ndarray) -> float:
   """Share of 2D cross-section points (N, 2) within 10 % of a fitted circle's
   radius: about 1 for a round body, well under for a box or a spray head."""
-  if len(q) < 8:
-    return 0.0
-  centre, radius, _ = _circle_fit(q)
-  r = np.linalg.norm(q - centre, axis=1)
-  return float(np.mean(np.abs(r - radius) < 0.1 * max(radius, 1e-9)))
+  return _circle_fit(q, tol=0.1)[2]
 
 
 def _protrusions(mesh, points, normals, centroids, areas, cfg):
@@ -244,6 +242,11 @@ def _merge_small_slices(bounds: list[int], strengths: list[float],
   return bounds, strengths
 
 
+# An object this many times longer along its major axis than across is sliced
+# along that axis only (`segment_mesh`).
+ELONGATION = 2.5
+
+
 def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
                  ) -> tuple[np.ndarray, list[dict]]:
   """Cuts a mesh into candidate parts from its geometry.
@@ -256,7 +259,10 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
     face_segment: (F,) int32 part index per face.
     parts: per part a dict with `name`, `kind` ("slice" | "protrusion" |
       "cap"), `area_fraction`, `strength` (how clear its boundary is, >= 0),
-      `top_height` (m from the mesh's lowest point to the part's highest).
+      `top_height` (m from the mesh's lowest point to the part's highest);
+      slices also `width` and `length` (m; median larger cross-section
+      extent, length along the slicing axis), `flatness` (smaller / larger
+      extent) and `roundness` (`_roundness`, median over its slices).
   """
   cfg = cfg or proposals.default_config().geometric
   areas = np.asarray(mesh.area_faces, np.float64)
@@ -310,8 +316,8 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   # An elongated object (a flashlight, standing or lying) is cut along its
   # length only: across a round cross-section the chords shrink to nothing at
   # both ends, which reads as strong cuts that slice off its sides.
-  ext = np.ptp((pts - mean) @ axes.T, axis=0)
-  if ext[0] > ELONGATION * max(ext[1], ext[2]):
+  spans = np.ptp((pts - mean) @ axes.T, axis=0)
+  if spans[0] > ELONGATION * max(spans[1], spans[2]):
     best = candidates[0]
   else:
     best = vertical[0] if vertical else max(candidates, key=lambda c: c[0])
@@ -343,13 +349,13 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   slice_len = (bins[-1] - bins[0]) / cfg.slices
   for k, part in enumerate(parts):
     lo, hi = part["bins"]
-    per_slice = [np.sort(_extents(q_pts[bin_pts == s]))[::-1]
-                 for s in range(lo, hi) if (bin_pts == s).sum() >= 8]
+    filled = [s for s in range(lo, hi) if (bin_pts == s).sum() >= 8]
+    per_slice = [np.sort(_extents(q_pts[bin_pts == s]))[::-1] for s in filled]
+    roundness = [_roundness(q_pts[bin_pts == s]) for s in filled]
     ext = np.median(per_slice, 0) if per_slice else np.ones(2) * 1e-6
     part.update(width=float(ext[0]), length=(hi - lo) * slice_len,
                 flatness=float(ext[1] / max(ext[0], 1e-9)),
-                roundness=float(np.median([_roundness(q_pts[bin_pts == s])
-                                           for s in range(lo, hi)])))
+                roundness=float(np.median(roundness)) if roundness else 0.0)
   slice_area = [areas[(face_segment == k) & ~in_protrusion].sum()
                 for k in range(len(parts))]
   main = int(np.argmax(slice_area))
@@ -381,19 +387,17 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   return face_segment, parts
 
 
-# An object this many times longer along its major axis than across is sliced
-# along that axis only (`segment_mesh`).
-ELONGATION = 2.5
-
 # m: a long main part wider than this (the larger cross-section extent) is a
 # body, not a handle a hand wraps: on the gpu preset's objects the long main
 # parts of bottles and spray bottles are 5.6-8.0 cm across, those of hammers,
 # knives, screwdrivers and spatulas 1.6-3.3 cm.
 MAX_HANDLE_WIDTH = 0.05
 # A main part whose cross-sections are this round (`_roundness`, median over
-# its slices) is a round body: 0.95-1.0 for bottles, cans, jars, kettles and
-# spray bottles on the gpu preset's objects, about 0.5 for boxes.
+# its slices) is a round body (ranges below: scripts/part_names.py --features).
 ROUND = 0.9
+# A piece above a standing round body flatter than this (smaller / larger
+# cross-section extent) is a spray bottle's nozzle, not a lid or a cap.
+MAX_NOZZLE_FLATNESS = 0.47
 
 
 def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
@@ -415,6 +419,10 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
             and parts[k].get("roundness", 0.0) >= ROUND
             and parts[k]["width"] > 1.1 * body["width"]]
     round_head = max(ends, key=lambda k: parts[k]["width"], default=None)
+  head_slices = set()
+  if round_head is not None:  # the head's flaring start too
+    a, b = sorted((slices.index(main), slices.index(round_head)))
+    head_slices = set(slices[a + 1:b + 1])
   # A knife's blade can hold more surface than its handle: a flat elongated main
   # part is a blade when a rounder elongated part (the handle) lies beside it.
   handle = None
@@ -435,7 +443,7 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
     if k == handle:
       p["name"] = "handle"
       continue
-    if k == round_head:
+    if k in head_slices:
       p["name"] = "head"
       continue
     if handle is not None and p["flatness"] < 0.2:
@@ -481,7 +489,7 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
     # its trigger and outlet) is its nozzle; lids and caps are round.
     if round_body:
       for k in slices[main_pos + 1:]:
-        if parts[k]["flatness"] < 0.5:
+        if parts[k]["flatness"] < MAX_NOZZLE_FLATNESS:
           parts[k]["name"] = "nozzle"
   for j, p in enumerate(protrusions):
     # Off a long thin main part (a spatula's handle) a protrusion is the

@@ -15,11 +15,14 @@ the parts it proposes: those whose top reaches `geometric.min_top_height`):
 
 and how many parts are smaller than `geometric.min_part_fraction`, or not
 proposed for lying on the table (their top under `geometric.min_top_height`).
+With --features it also prints the ranges of the slice features the naming
+rules threshold (`roundness` of each object's main part per category; per
+category, ground-truth part mostly under it and proposed name, `flatness`).
 
 Segmentation only: the names of the contact maps' rows are these names, and
 their points are these segments' visible faces.
 
-Usage: python scripts/part_names.py OBJECTS_DIR [--categories knife,mug]
+Usage: python scripts/part_names.py OBJECTS_DIR [--categories knife,mug] [--features]
 """
 
 from __future__ import annotations
@@ -36,6 +39,8 @@ def main(argv=None) -> int:
   ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   ap.add_argument("objects_dir")
   ap.add_argument("--categories", default="", help="comma-separated (default: all)")
+  ap.add_argument("--features", action="store_true",
+                  help="also print the ranges of the slices' roundness and flatness")
   args = ap.parse_args(argv)
   from second_grasp_jax import objects
   from second_grasp_jax.contact import proposals, proposer_geometric, quality
@@ -46,6 +51,8 @@ def main(argv=None) -> int:
   precision = collections.defaultdict(list)  # (category, part) -> [p]
   recall = collections.defaultdict(list)     # (category, part) -> [r]
   low = collections.defaultdict(list)  # (category, proposer's name) -> [top m]
+  main_roundness = collections.defaultdict(list)  # category -> [roundness]
+  flatness = collections.defaultdict(list)  # (category, gt part, name) -> [f]
   n_parts = n_small = n_low = 0
   records = [r for r in objects.load_manifest(root).objects
              if not wanted or r.category in wanted]
@@ -64,6 +71,9 @@ def main(argv=None) -> int:
         low[(rec.category, p["name"])].append(p["top_height"])
     n_small += sum(p["area_fraction"] < cfg.min_part_fraction for p in parts)
     names = [p["name"] if ok else None for p, ok in zip(parts, proposed)]
+    if args.features:
+      _slice_features(rec, segment, parts, np.asarray(mesh.area_faces), face_part,
+                      main_roundness, flatness)
     got = quality.segment_name_match(segment, names,
                                          np.asarray(mesh.area_faces), face_part,
                                          rec.part_names)
@@ -90,7 +100,30 @@ def main(argv=None) -> int:
   for (category, name), tops in sorted(low.items()):
     print(f"  not proposed: {category} {name!r} x{len(tops)}, top "
           f"{100 * min(tops):.1f}-{100 * max(tops):.1f} cm")
+  if args.features:
+    print("\nroundness of the main part (largest slice), per category:")
+    for category, v in sorted(main_roundness.items()):
+      print(f"  {category}: {min(v):.2f}-{max(v):.2f} ({len(v)} objects)")
+    print("flatness of slices, per (category, ground-truth part mostly under it, name):")
+    for (category, gt, name), v in sorted(flatness.items()):
+      print(f"  {category} {gt} -> {name!r}: {min(v):.2f}-{max(v):.2f} (x{len(v)})")
   return 0
+
+
+def _slice_features(rec, segment, parts, areas, face_part, main_roundness, flatness):
+  """Adds one object's main-part roundness and its slices' flatness (keyed by
+  the ground-truth part holding most of each slice's area) to the tallies."""
+  slices = [(k, p) for k, p in enumerate(parts) if p["kind"] == "slice"]
+  if not slices:
+    return
+  main = max(slices, key=lambda kp: kp[1]["area_fraction"])[1]
+  main_roundness[rec.category].append(main["roundness"])
+  for k, p in slices:
+    sel = segment == k
+    per_part = np.bincount(face_part[sel], weights=areas[sel],
+                           minlength=len(rec.part_names))
+    gt = rec.part_names[int(np.argmax(per_part))]
+    flatness[(rec.category, gt, p["name"])].append(p["flatness"])
 
 
 if __name__ == "__main__":

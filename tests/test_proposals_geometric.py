@@ -109,11 +109,15 @@ def test_part_names_point_at_the_named_part(cfg, category, seed, names):
     # (roundness 0.52), which the nozzle rule without its roundness test named
     # "nozzle".
     ("box", 2905613291),
-    ("box", 0), ("jar", 0), ("jar", 1), ("bottle", 0), ("kettle", 0)])
+    # Its spatula_0008: a handle under a flat blade sliced along a tilted
+    # axis, which the stem and bowl rules without their roundness test named
+    # "stem" and "bowl".
+    ("spatula", 1076076509),
+    ("jar", 0), ("jar", 1), ("bottle", 0), ("kettle", 0)])
 def test_round_lids_and_boxes_are_no_nozzle_or_bowl(cfg, category, seed):
   # The nozzle rule wants a round body under a flat top piece, the bowl rule a
-  # round body on a stem: a box's flat lid slice and round lids and caps are
-  # neither.
+  # round body on a stem: a box's flat lid slice, a spatula's blade and round
+  # lids and caps are neither.
   lm, _ = categories.generate(category, seed)
   _, parts = proposer_geometric.segment_mesh(lm.to_trimesh(), cfg.geometric)
   names = {p["name"] for p in parts}

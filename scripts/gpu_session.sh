@@ -3,11 +3,45 @@
 # of this tree. Wheels travel in git-ignored folders (see docs/gpu.md):
 #   .whl/          mujoco, mujoco-mjx, brax, mujoco-warp, trimesh, ... (py3.12)
 #   .wc1 .wc2 .wc3 warp-lang split in three 50 MB chunks (+ its md5 in .wc3)
+#   .gpucache/     optional: compiled Warp kernels and XLA programs of an
+#                  earlier machine (`cache-out`), so a fresh one skips compiling
 # Usage: bash scripts/gpu_session.sh chunk          # stash a warp chunk in /root/wc
 #        bash scripts/gpu_session.sh setup          # install wheels (+ warp if complete)
 #        bash scripts/gpu_session.sh run CMD...     # setup, then CMD with the env set
+#        bash scripts/gpu_session.sh cache-out      # the compile caches to $OUT, in parts
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+# Compile caches. A fresh machine spent about 200 s more before its first
+# training epoch than a warm one (264 s against 33-61 s, docs/benchmarks/train.md),
+# which is Warp compiling mujoco_warp's kernels into its kernel cache; XLA's
+# persistent cache holds the jitted programs. Both are keyed by their inputs
+# (kernel source, GPU architecture, versions), so a stale entry is only unused.
+CACHE=/root/.gpucache
+
+restore_cache() {
+  if ls .gpucache/gpucache.tgz.part-* >/dev/null 2>&1 && [ ! -f "$CACHE/.restored" ]; then
+    mkdir -p "$CACHE"
+    if cat .gpucache/gpucache.tgz.part-* | tar xzf - -C "$CACHE"; then
+      touch "$CACHE/.restored"; du -sh "$CACHE"/* 2>/dev/null || true
+    else
+      echo "gpu_session.sh: .gpucache parts do not untar; compiling afresh" >&2
+    fi
+  fi
+  mkdir -p "$CACHE/warp" "$CACHE/jax"
+  export WARP_CACHE_PATH="$CACHE/warp" JAX_COMPILATION_CACHE_DIR="$CACHE/jax"
+}
+
+cache_out() {
+  : "${OUT:?cache-out writes to \$OUT}"
+  [ -d "$CACHE" ] || { echo "gpu_session.sh: no $CACHE on this machine" >&2; exit 2; }
+  du -sh "$CACHE"/warp "$CACHE"/jax 2>/dev/null || true
+  # $OUT returns at most 8 files of 16 MiB each.
+  tar czf - -C "$CACHE" --exclude=.restored . | split -b 15m -a 1 - "$OUT/gpucache.tgz.part-"
+  ls -la "$OUT"
+  n=$(ls "$OUT"/gpucache.tgz.part-* | wc -l)
+  [ "$n" -le 8 ] || echo "gpu_session.sh: $n parts, over the 8 files \$OUT returns" >&2
+}
 
 stash_chunk() {
   mkdir -p /root/wc
@@ -49,6 +83,7 @@ setup() {
   for s in contact ik envs train; do
     [ -e "second_grasp_jax/$s" ] || ln -s "../$s" "second_grasp_jax/$s"
   done
+  restore_cache
   export PYTHONPATH="$PWD:/tmp/site"
   export XLA_PYTHON_CLIENT_PREALLOCATE=false PYTHONUNBUFFERED=1
   # Off-screen rendering needs libEGL; without it mujoco's import itself fails.
@@ -72,5 +107,6 @@ case "${1:-}" in
   chunk) stash_chunk ;;
   setup) setup ;;
   run) shift; setup; "$@" ;;
-  *) echo "usage: $0 chunk|setup|run CMD..." >&2; exit 2 ;;
+  cache-out) cache_out ;;
+  *) echo "usage: $0 chunk|setup|run CMD...|cache-out" >&2; exit 2 ;;
 esac

@@ -485,6 +485,13 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
     if stems and stems[0] < main_pos and round_body:
       for k in slices[stems[0] + 1:main_pos + 1]:
         parts[k]["name"] = "bowl"
+    # The taper from a round body to a much narrower piece above (a bottle's
+    # shoulder) is still the body: what narrows after it is the neck.
+    up = main_pos + 1
+    if (round_body and up < n - 1 and parts[slices[up]]["name"] in ("neck", "middle")
+        and parts[slices[up]]["width"] >= 0.6 * body["width"]
+        and parts[slices[up]]["width"] > 1.3 * parts[slices[up + 1]]["width"]):
+      parts[slices[up]]["name"] = body["name"]
     # A flat top piece on a round body (a spray bottle's head, flat across
     # its trigger and outlet) is its nozzle; lids and caps are round.
     if round_body:

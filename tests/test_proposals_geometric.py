@@ -97,7 +97,9 @@ def _name_match(category: str, seed: int, cfg) -> dict[str, dict[str, float]]:
     # "base" and "cap"); it is cut along it, its round tube named "body" and
     # not "handle", which a hammer's (not round) handle stays.
     ("flashlight", 1, ("body", "head")), ("flashlight", 3, ("body", "head")),
-    ("hammer", 1, ("handle", "head"))])
+    ("hammer", 1, ("handle", "head")),
+    # A bottle's shoulder (the taper to its neck) was called "neck".
+    ("bottle", 0, ("neck", "body"))])
 def test_part_names_point_at_the_named_part(cfg, category, seed, names):
   got = _name_match(category, seed, cfg)
   for name in names:
@@ -128,7 +130,9 @@ def test_round_lids_and_boxes_are_no_nozzle_or_bowl(cfg, category, seed):
     # Seeds 0 and 2 cut the blade into three side protrusions, "blade",
     # "blade 2" and "blade 3", of which "blade" held 24 % and 7 % of it.
     ("spatula", 0, "blade", 0.45), ("spatula", 2, "blade", 0.2),
-    ("knife", 0, "blade", 0.95), ("hammer", 0, "head", 0.95)])
+    ("knife", 0, "blade", 0.95), ("hammer", 0, "head", 0.95),
+    # The shoulder is the body's, not a "neck" of its own (recall 0.89 before).
+    ("bottle", 0, "body", 0.95)])
 def test_one_part_per_name(cfg, category, seed, name, min_recall):
   lm, _ = categories.generate(category, seed)
   mesh = lm.to_trimesh()

@@ -14,8 +14,9 @@ cd "$(dirname "$0")/.."
 
 # Compile caches. A fresh machine spent about 200 s more before its first
 # training epoch than a warm one (264 s against 33-61 s, docs/benchmarks/train.md),
-# which is Warp compiling mujoco_warp's kernels into its kernel cache; XLA's
-# persistent cache holds the jitted programs. Both are keyed by their inputs
+# which is Warp compiling mujoco_warp's kernels into its kernel cache and XLA
+# compiling the jitted programs into its persistent cache (the CLI's default,
+# the tree's .jax_cache/, is lost with the machine). Both are keyed by inputs
 # (kernel source, GPU architecture, versions), so a stale entry is only unused.
 CACHE=/root/.gpucache
 

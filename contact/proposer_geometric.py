@@ -349,9 +349,10 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   slice_len = (bins[-1] - bins[0]) / cfg.slices
   for k, part in enumerate(parts):
     lo, hi = part["bins"]
-    filled = [s for s in range(lo, hi) if (bin_pts == s).sum() >= 8]
-    per_slice = [np.sort(_extents(q_pts[bin_pts == s]))[::-1] for s in filled]
-    roundness = [_roundness(q_pts[bin_pts == s]) for s in filled]
+    cross = [q_pts[bin_pts == s] for s in range(lo, hi)]
+    cross = [q for q in cross if len(q) >= 8]  # each slice's 2D cross-section
+    per_slice = [np.sort(_extents(q))[::-1] for q in cross]
+    roundness = [_roundness(q) for q in cross]
     ext = np.median(per_slice, 0) if per_slice else np.ones(2) * 1e-6
     part.update(width=float(ext[0]), length=(hi - lo) * slice_len,
                 flatness=float(ext[1] / max(ext[0], 1e-9)),

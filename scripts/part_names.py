@@ -71,12 +71,10 @@ def main(argv=None) -> int:
         low[(rec.category, p["name"])].append(p["top_height"])
     n_small += sum(p["area_fraction"] < cfg.min_part_fraction for p in parts)
     names = [p["name"] if ok else None for p, ok in zip(parts, proposed)]
+    areas = np.asarray(mesh.area_faces)
     if args.features:
-      _slice_features(rec, segment, parts, np.asarray(mesh.area_faces), face_part,
-                      main_roundness, flatness)
-    got = quality.segment_name_match(segment, names,
-                                         np.asarray(mesh.area_faces), face_part,
-                                         rec.part_names)
+      _slice_features(rec, segment, parts, areas, face_part, main_roundness, flatness)
+    got = quality.segment_name_match(segment, names, areas, face_part, rec.part_names)
     for name in rec.part_names:
       found[(rec.category, name)].append(name in got)
       if name in got:

@@ -1,6 +1,6 @@
 """Offline part proposals from geometry alone (never from ground-truth labels).
 
-The mesh is cut into at most `max_parts` candidate parts by three cues:
+The mesh is cut into at most `max_parts` candidate parts by four cues:
 
 1. Principal-axis slicing: the surface is sampled and sliced along each of its
    three principal axes; per slice the cross-section is summarised by its width
@@ -10,8 +10,13 @@ The mesh is cut into at most `max_parts` candidate parts by three cues:
 2. Protrusions: on the main round segment, faces that stand out radially far
    beyond the slice's median radius and form a connected patch (a mug's handle,
    a kettle's spout, a pan's handle seen along its axis) become their own part.
-3. End caps: an object that is still one part is split into its side and the
-   flat caps at its ends (a can's top and bottom).
+3. Overhangs: on a standing object, downward-facing surface high up and
+   centred on its axis is the underside of a lid or cap resting on what is
+   below (a box's lid, a jar's lid, a bottle's cap over its neck), which the
+   profile barely shows; it cuts there.
+4. End caps: an object that is still one part is split into its side and the
+   flat caps at its ends (a can's top and bottom), along its standing axis
+   when no axis has a cut (a plain box).
 
 An object much longer than it is wide (a flashlight) is sliced along its length
 only. Parts are named by shape and position (body, handle, head, neck, cap,
@@ -242,6 +247,66 @@ def _merge_small_slices(bounds: list[int], strengths: list[float],
   return bounds, strengths
 
 
+# Overhangs: downward-facing surface (normal within ~25 deg of straight down)
+# high on a standing object, centred on its axis, is the underside of what
+# sits on it (a box lid's lip, a jar's lid, a bottle's cap over its neck),
+# where the profile barely changes. Each such ring of at least
+# OVERHANG_MIN_AREA of the surface (on the gpu preset's objects the downward
+# surface above a quarter of the height is 1.0-3.4 % on boxes, 0.25-1.4 % on
+# jars, 0.19-0.78 % on bottles), above OVERHANG_MIN_HEIGHT of the height and
+# centred within OVERHANG_CENTRED of the object's width, cuts.
+OVERHANG_MIN_AREA = 0.002
+OVERHANG_MIN_HEIGHT = 0.25
+OVERHANG_CENTRED = 0.25
+OVERHANG_STRENGTH = 0.3  # a clear boundary, but not a profile jump
+
+
+def _overhang_cuts(t_face: np.ndarray, height: np.ndarray, down: np.ndarray,
+                   q_face: np.ndarray, areas: np.ndarray, bins: np.ndarray,
+                   width: float) -> list[int]:
+  """Cut indices (boundary below bin c + 1, as `_cuts_along`) at the heights
+  of centred overhang rings.
+
+  Args:
+    t_face: (F,) face centroid along the (upward) slicing axis.
+    height: (F,) face centroid height as a share of the object's height
+      (world z: the principal axis of a pan with its handle leans).
+    down: (F,) bool, faces facing down (protrusions excluded).
+    q_face: (F, 2) face centroid across the axis, relative to the object's
+      mean.
+    areas: (F,) face areas.
+    bins: (S + 1,) slicing bin edges along the axis.
+    width: the object's larger extent across the axis (m).
+  """
+  total = areas.sum()
+  level = down & (height > OVERHANG_MIN_HEIGHT)
+  if areas[level].sum() < OVERHANG_MIN_AREA * total:
+    return []
+  # Group the downward faces by the bin edge nearest their height, and runs of
+  # neighbouring edges together: one ring can straddle two.
+  edge = np.clip(np.rint(np.interp(t_face, bins, np.arange(len(bins)))), 1,
+                 len(bins) - 2).astype(int)
+  present = np.unique(edge[level])
+  runs = np.split(present, np.flatnonzero(np.diff(present) > 1) + 1)
+  cuts = []
+  for run in runs:
+    sel = level & np.isin(edge, run)
+    a = areas[sel]
+    if a.sum() < OVERHANG_MIN_AREA * total:
+      continue
+    centre = (q_face[sel] * a[:, None]).sum(0) / a.sum()
+    # Around the axis, not beside it: a ring's or a disk's faces point every
+    # way from the centre (near 0), the underside of a kettle's handle arching
+    # over its lid one way (near 1).
+    r = np.linalg.norm(q_face[sel], axis=1)
+    unit = q_face[sel] / np.maximum(r, 1e-12)[:, None]
+    one_sided = np.linalg.norm((unit * a[:, None]).sum(0)) / a.sum()
+    if np.linalg.norm(centre) <= OVERHANG_CENTRED * width and one_sided < 0.5:
+      per_edge = [areas[level & (edge == e)].sum() for e in run]
+      cuts.append(int(run[int(np.argmax(per_edge))]) - 1)
+  return cuts
+
+
 # An object this many times longer along its major axis than across is sliced
 # along that axis only (`segment_mesh`).
 ELONGATION = 2.5
@@ -299,6 +364,9 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   # 2. Slice the rest along the axis with the clearest cuts; the vertical axis
   # wins whenever it has a strong cut (objects stand in their natural pose).
   candidates = []
+  face_normals = np.asarray(mesh.face_normals)
+  z_verts = np.asarray(mesh.vertices)[:, 2]
+  height = (centroids[:, 2] - z_verts.min()) / max(np.ptp(z_verts), 1e-9)
   for a in range(3):
     axis = axes[a]
     if abs(axis[2]) > 0.5 and axis[2] < 0:
@@ -308,24 +376,58 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
     q = (pts - mean) @ others.T
     # Across a round body the chords shrink fast at both ends: demand longer
     # parts from horizontal axes so those ends are not taken for parts.
-    min_slices = 2 if abs(axis[2]) > 0.8 else 3
+    upright = abs(axis[2]) > 0.8
+    min_slices = 2 if upright else 3
     cuts, strengths, _ = _cuts_along(t, q, cfg, len(pts), slice_parts, min_slices)
+    n_overhangs = 0
+    if upright:  # standing: lids and caps overhang what they sit on
+      bins = np.linspace(t.min() - 1e-9, t.max() + 1e-9, cfg.slices + 1)
+      down = (face_normals[:, 2] < -0.9) & ~in_protrusion
+      for c in _overhang_cuts((centroids - mean) @ axis, height, down,
+                              (centroids - mean) @ others.T, areas, bins,
+                              float(np.max(_extents(q)))):
+        # A clear profile jump at the overhang already makes the cut (a wine
+        # glass's bowl over its stem). A weak one near it, smeared over two
+        # slices on each side, gives way to the overhang's exact height, and
+        # so does any just above it: what rests on the ring starts there (the
+        # filled top face of a box's lid narrows the profile two slices up).
+        clear = [strengths[j] >= np.log(1.4) for j in range(len(cuts))]
+        if any(clear[j] and c - 1 <= k <= c for j, k in enumerate(cuts)):
+          continue
+        near = [j for j, k in enumerate(cuts)
+                if c < k <= c + 2 or (abs(c - k) <= 2 and not clear[j])]
+        if not near and len(cuts) + 1 >= slice_parts:
+          continue
+        strength = OVERHANG_STRENGTH
+        keep = [j for j in range(len(cuts)) if j not in near]
+        cuts, strengths = [cuts[j] for j in keep], [strengths[j] for j in keep]
+        at = int(np.searchsorted(cuts, c))
+        cuts.insert(at, c)
+        strengths.insert(at, strength)
+        n_overhangs += 1
     candidates.append((sum(strengths), max(strengths, default=0.0), axis, others,
-                       t, cuts, strengths))
-  vertical = [c for c in candidates if abs(c[2][2]) > 0.8 and c[1] >= np.log(1.4)]
+                       t, cuts, strengths, n_overhangs))
+  vertical = [c for c in candidates if abs(c[2][2]) > 0.8
+              and (c[1] >= np.log(1.4) or c[7] > 0)]
   # An elongated object (a flashlight, standing or lying) is cut along its
   # length only: across a round cross-section the chords shrink to nothing at
   # both ends, which reads as strong cuts that slice off its sides.
   spans = np.ptp((pts - mean) @ axes.T, axis=0)
   if spans[0] > ELONGATION * max(spans[1], spans[2]):
     best = candidates[0]
+  elif vertical:
+    best = vertical[0]
+  elif not any(c[5] for c in candidates):
+    # No cut anywhere (a plain box): keep the standing axis, so its end caps
+    # are its top and bottom rather than two of its sides.
+    best = max(candidates, key=lambda c: abs(c[2][2]))
   else:
-    best = vertical[0] if vertical else max(candidates, key=lambda c: c[0])
-  _, _, axis, others, t, cuts, strengths = best
+    best = max(candidates, key=lambda c: c[0])
+  _, _, axis, others, t, cuts, strengths, _ = best
   bins = np.linspace(t.min() - 1e-9, t.max() + 1e-9, cfg.slices + 1)
+  t_face = (centroids - mean) @ axis
   bounds = [0] + [c + 1 for c in cuts] + [cfg.slices]
 
-  t_face = (centroids - mean) @ axis
   bin_face = np.clip(np.digitize(t_face, bins) - 1, 0, cfg.slices - 1)
   # The cuts were sized on area samples, but faces join the slice of their
   # centroid: a blade's few long triangles can leave its tip slice with almost

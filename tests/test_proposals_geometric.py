@@ -99,7 +99,13 @@ def _name_match(category: str, seed: int, cfg) -> dict[str, dict[str, float]]:
     ("flashlight", 1, ("body", "head")), ("flashlight", 3, ("body", "head")),
     ("hammer", 1, ("handle", "head")),
     # A bottle's shoulder (the taper to its neck) was called "neck".
-    ("bottle", 0, ("neck", "body"))])
+    ("bottle", 0, ("neck", "body")),
+    # Lids and caps barely wider than what they sit on: the profile missed
+    # them (box seeds 0-3, jar seeds 2-4, bottle seed 3's cap was 37 % neck);
+    # the overhang under them cuts. Box seed 4 guards the band between the
+    # overhang and the lid's filled top face, which split the lid in two.
+    ("box", 2, ("lid", "body")), ("box", 4, ("lid",)), ("jar", 2, ("lid",)),
+    ("jar", 3, ("lid", "body")), ("bottle", 3, ("cap",))])
 def test_part_names_point_at_the_named_part(cfg, category, seed, names):
   got = _name_match(category, seed, cfg)
   for name in names:
@@ -192,6 +198,45 @@ def test_every_part_holds_the_minimum_area(cfg, category):
     small = [(p["name"], round(p["area_fraction"], 4)) for p in parts
              if p["area_fraction"] < cfg.geometric.min_part_fraction]
     assert not small, (category, seed, small)
+
+
+def _overhang_case(ring_centre, ring_height):
+  """Face arrays of a column of 20 bins with one downward ring of 2 % of the
+  area at `ring_height` (share of the height) around `ring_centre` (m)."""
+  n = 400
+  t = np.linspace(0.0, 0.1, n)
+  down = np.zeros(n, bool)
+  ring = np.abs(t - ring_height * 0.1) < 1e-3
+  down[ring] = True
+  areas = np.ones(n)
+  areas[ring] = 0.02 * n / ring.sum()
+  q = np.zeros((n, 2))
+  q[ring] = ring_centre
+  bins = np.linspace(0.0, 0.1, 21)
+  return t, t / 0.1, down, q, areas, bins
+
+
+@pytest.mark.parametrize("centre,height,cuts", [
+    ((0.0, 0.0), 0.8, [15]),      # a lid's lip, centred: cut below bin 16
+    ((0.03, 0.0), 0.8, []),       # one-sided (a trigger, a switch): no cut
+    ((0.0, 0.0), 0.1, []),        # the object's own bottom: no cut
+])
+def test_overhang_rings_cut_where_lids_sit(centre, height, cuts):
+  t, h, down, q, areas, bins = _overhang_case(np.array(centre), height)
+  assert proposer_geometric._overhang_cuts(t, h, down, q, areas, bins, 0.06) == cuts
+
+
+def test_a_plain_box_is_capped_at_its_top_and_bottom(cfg):
+  # No profile cut along any axis: the end caps are taken along the standing
+  # axis, not the longest (which named two of its sides "top" and "bottom").
+  mesh = trimesh.creation.box((0.1, 0.07, 0.05))
+  seg, parts = proposer_geometric.segment_mesh(mesh, cfg.geometric)
+  normals = mesh.face_normals
+  for k, p in enumerate(parts):
+    if p["name"] in ("top", "bottom"):
+      z = normals[seg == k][:, 2]
+      assert np.all(z > 0.99 if p["name"] == "top" else z < -0.99), (p, z)
+  assert {"top", "bottom"} <= {p["name"] for p in parts}
 
 
 def test_proposer_never_reads_ground_truth(cfg, mug):

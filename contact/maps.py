@@ -189,6 +189,9 @@ def build_contact_maps(objects_dir, renders_dir, out_dir,
     The path of `contact_maps.npz`. Objects already done with the same config and
     renders are not redone; an object that fails (no render, no valid intent, a
     backend error) is skipped with a warning and listed under `skipped`.
+
+  Raises:
+    RuntimeError: when every object is skipped (naming the first one's reason).
   """
   import jax
   from second_grasp_jax import objects as objects_lib
@@ -254,6 +257,14 @@ def build_contact_maps(objects_dir, renders_dir, out_dir,
     except Exception as e:  # one bad object never kills the batch
       warn(f"contact maps: skipping object {record.id!r}: {type(e).__name__}: {e}")
       skipped.append({"id": record.id, "reason": f"{type(e).__name__}: {e}"})
+  if records and not rows_meta:
+    # Every object failed the same way, as a renders folder trimmed for
+    # transfer does (scripts/pack_run.sh): an empty map would only fail later,
+    # in the IK stage, with nothing naming the cause.
+    first = skipped[0]
+    raise RuntimeError(
+        f"contact maps: all {len(records)} objects of {objects_dir} were skipped "
+        f"(renders {renders_dir}); the first, {first['id']!r}: {first['reason']}")
   n = cfg.sgcr.num_points
   empty = {"points": (0, n, 3), "normals": (0, n, 3)}
   merged = {}

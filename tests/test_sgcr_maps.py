@@ -106,6 +106,17 @@ def test_contact_maps_resume_skips_done_objects(run_dir):
     np.testing.assert_array_equal(before[key], after[key], err_msg=key)
 
 
+def test_contact_maps_name_the_cause_when_every_object_fails(run_dir, tmp_path):
+  # A renders folder without its views (one trimmed for transfer) used to give
+  # an empty map and an IndexError in the IK stage.
+  root, cfg, _ = run_dir
+  (tmp_path / "renders").mkdir()
+  with pytest.raises(RuntimeError, match=r"all 3 objects .* no render at"):
+    maps.build_contact_maps(root / "objects", tmp_path / "renders",
+                            tmp_path / "contact", cfg)
+  assert not (tmp_path / "contact" / maps.MAPS_FILE).exists()
+
+
 def test_quality_on_oracle_proposals(run_dir):
   root, _, _ = run_dir
   result = quality.evaluate(root / "objects", root / "contact")

@@ -417,9 +417,13 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
     best = candidates[0]
   elif vertical:
     best = vertical[0]
-  elif not any(c[5] for c in candidates):
-    # No cut anywhere (a plain box): keep the standing axis, so its end caps
-    # are its top and bottom rather than two of its sides.
+  elif not any(c[5] for c in candidates) or (protrusions and all(
+      k < 3 or k >= cfg.slices - 4 for c in candidates for k in c[5])):
+    # No cut anywhere (a plain box), or a handle came off an upright round
+    # body (a mug) and the only cuts are at the ends of a horizontal axis,
+    # where the round body's chords shrink: keep the standing axis. Across it
+    # those cuts slice off a side, and a box's end caps would be two of its
+    # sides. (A pan's handle, cut well inside its axis, stays a slice.)
     best = max(candidates, key=lambda c: abs(c[2][2]))
   else:
     best = max(candidates, key=lambda c: c[0])

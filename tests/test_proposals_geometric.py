@@ -138,7 +138,11 @@ def test_round_lids_and_boxes_are_no_nozzle_or_bowl(cfg, category, seed):
     ("spatula", 0, "blade", 0.45), ("spatula", 2, "blade", 0.2),
     ("knife", 0, "blade", 0.95), ("hammer", 0, "head", 0.95),
     # The shoulder is the body's, not a "neck" of its own (recall 0.89 before).
-    ("bottle", 0, "body", 0.95)])
+    ("bottle", 0, "body", 0.95),
+    # The gpu preset's pan_0003: its handle is cut well inside a horizontal
+    # axis (recall 0.91), which the mug rule below must leave alone (0.37
+    # with the standing axis forced whenever a protrusion is found).
+    ("pan", 4219809602, "handle", 0.9)])
 def test_one_part_per_name(cfg, category, seed, name, min_recall):
   lm, _ = categories.generate(category, seed)
   mesh = lm.to_trimesh()
@@ -198,6 +202,17 @@ def test_every_part_holds_the_minimum_area(cfg, category):
     small = [(p["name"], round(p["area_fraction"], 4)) for p in parts
              if p["area_fraction"] < cfg.geometric.min_part_fraction]
     assert not small, (category, seed, small)
+
+
+@pytest.mark.parametrize("seed", [0, 2, 4, 9])
+def test_a_mug_is_not_cut_across_its_axis(cfg, seed):
+  # Across an upright round body the chords shrink at both ends of a
+  # horizontal axis, which read as a cut: these seeds' mugs had a side slice
+  # named "cap" or "end". With a handle found off a round body, end-only
+  # cuts no longer pick that axis.
+  lm, _ = categories.generate("mug", seed)
+  _, parts = proposer_geometric.segment_mesh(lm.to_trimesh(), cfg.geometric)
+  assert {p["name"] for p in parts} <= {"body", "handle", "base"}, parts
 
 
 def _overhang_case(ring_centre, ring_height):

@@ -27,7 +27,7 @@ pixel sees), so a box covers only the visible pixels of that part.
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 import trimesh
@@ -307,6 +307,44 @@ def _overhang_cuts(t_face: np.ndarray, height: np.ndarray, down: np.ndarray,
   return cuts
 
 
+# A profile jump this large (log of the extent ratio) is a clear cut: the
+# vertical axis wins with one, and an overhang beside one adds nothing.
+CLEAR_JUMP = float(np.log(1.4))
+
+
+class _SlicingAxis(NamedTuple):
+  """One principal axis and the cuts along it (`segment_mesh`)."""
+  axis: np.ndarray      # (3,) unit, pointing up when roughly vertical
+  others: np.ndarray    # (2, 3) the two axes across it
+  t: np.ndarray         # (N,) samples' coordinates along it
+  cuts: list[int]       # cut after bin c, ascending (as `_cuts_along`)
+  strengths: list[float]
+  n_overhangs: int      # how many of the cuts are overhangs
+
+
+def _with_overhang_cut(cuts: list[int], strengths: list[float], c: int,
+                       max_parts: int) -> tuple[list[int], list[float]] | None:
+  """`cuts` and `strengths` with the overhang cut `c` merged in, or None.
+
+  A clear profile jump at the overhang already makes the cut (a wine glass's
+  bowl over its stem): None. A weak one near it, smeared over two slices on
+  each side, gives way to the overhang's exact height, and so does any cut
+  just above it: what rests on the ring starts there (the filled top face of
+  a box's lid narrows the profile two slices up). None too when the cut would
+  exceed `max_parts` parts.
+  """
+  clear = [x >= CLEAR_JUMP for x in strengths]
+  if any(clear[j] and c - 1 <= k <= c for j, k in enumerate(cuts)):
+    return None
+  near = {j for j, k in enumerate(cuts)
+          if c < k <= c + 2 or (abs(c - k) <= 2 and not clear[j])}
+  if not near and len(cuts) + 1 >= max_parts:
+    return None
+  kept = [(k, x) for j, (k, x) in enumerate(zip(cuts, strengths)) if j not in near]
+  merged = sorted(kept + [(c, OVERHANG_STRENGTH)])
+  return [k for k, _ in merged], [x for _, x in merged]
+
+
 # An object this many times longer along its major axis than across is sliced
 # along that axis only (`segment_mesh`).
 ELONGATION = 2.5
@@ -363,7 +401,7 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
 
   # 2. Slice the rest along the axis with the clearest cuts; the vertical axis
   # wins whenever it has a strong cut (objects stand in their natural pose).
-  candidates = []
+  candidates: list[_SlicingAxis] = []
   face_normals = np.asarray(mesh.face_normals)
   z_verts = np.asarray(mesh.vertices)[:, 2]
   height = (centroids[:, 2] - z_verts.min()) / max(np.ptp(z_verts), 1e-9)
@@ -386,29 +424,12 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
       for c in _overhang_cuts((centroids - mean) @ axis, height, down,
                               (centroids - mean) @ others.T, areas, bins,
                               float(np.max(_extents(q)))):
-        # A clear profile jump at the overhang already makes the cut (a wine
-        # glass's bowl over its stem). A weak one near it, smeared over two
-        # slices on each side, gives way to the overhang's exact height, and
-        # so does any just above it: what rests on the ring starts there (the
-        # filled top face of a box's lid narrows the profile two slices up).
-        clear = [strengths[j] >= np.log(1.4) for j in range(len(cuts))]
-        if any(clear[j] and c - 1 <= k <= c for j, k in enumerate(cuts)):
-          continue
-        near = [j for j, k in enumerate(cuts)
-                if c < k <= c + 2 or (abs(c - k) <= 2 and not clear[j])]
-        if not near and len(cuts) + 1 >= slice_parts:
-          continue
-        strength = OVERHANG_STRENGTH
-        keep = [j for j in range(len(cuts)) if j not in near]
-        cuts, strengths = [cuts[j] for j in keep], [strengths[j] for j in keep]
-        at = int(np.searchsorted(cuts, c))
-        cuts.insert(at, c)
-        strengths.insert(at, strength)
-        n_overhangs += 1
-    candidates.append((sum(strengths), max(strengths, default=0.0), axis, others,
-                       t, cuts, strengths, n_overhangs))
-  vertical = [c for c in candidates if abs(c[2][2]) > 0.8
-              and (c[1] >= np.log(1.4) or c[7] > 0)]
+        added = _with_overhang_cut(cuts, strengths, c, slice_parts)
+        if added is not None:
+          (cuts, strengths), n_overhangs = added, n_overhangs + 1
+    candidates.append(_SlicingAxis(axis, others, t, cuts, strengths, n_overhangs))
+  vertical = [c for c in candidates if abs(c.axis[2]) > 0.8
+              and (max(c.strengths, default=0.0) >= CLEAR_JUMP or c.n_overhangs)]
   # An elongated object (a flashlight, standing or lying) is cut along its
   # length only: across a round cross-section the chords shrink to nothing at
   # both ends, which reads as strong cuts that slice off its sides.
@@ -417,17 +438,17 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
     best = candidates[0]
   elif vertical:
     best = vertical[0]
-  elif not any(c[5] for c in candidates) or (protrusions and all(
-      k < 3 or k >= cfg.slices - 4 for c in candidates for k in c[5])):
+  elif not any(c.cuts for c in candidates) or (protrusions and all(
+      k < 3 or k >= cfg.slices - 4 for c in candidates for k in c.cuts)):
     # No cut anywhere (a plain box), or a handle came off an upright round
     # body (a mug) and the only cuts are at the ends of a horizontal axis,
     # where the round body's chords shrink: keep the standing axis. Across it
     # those cuts slice off a side, and a box's end caps would be two of its
     # sides. (A pan's handle, cut well inside its axis, stays a slice.)
-    best = max(candidates, key=lambda c: abs(c[2][2]))
+    best = max(candidates, key=lambda c: abs(c.axis[2]))
   else:
-    best = max(candidates, key=lambda c: c[0])
-  _, _, axis, others, t, cuts, strengths, _ = best
+    best = max(candidates, key=lambda c: sum(c.strengths))
+  axis, others, t, cuts, strengths = best.axis, best.others, best.t, best.cuts, best.strengths
   bins = np.linspace(t.min() - 1e-9, t.max() + 1e-9, cfg.slices + 1)
   t_face = (centroids - mean) @ axis
   bounds = [0] + [c + 1 for c in cuts] + [cfg.slices]

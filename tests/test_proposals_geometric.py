@@ -241,6 +241,20 @@ def test_overhang_rings_cut_where_lids_sit(centre, height, cuts):
   assert proposer_geometric._overhang_cuts(t, h, down, q, areas, bins, 0.06) == cuts
 
 
+def test_overhang_cuts_merge_with_profile_cuts():
+  merge = proposer_geometric._with_overhang_cut
+  strong, weak = 0.5, 0.1  # a clear profile jump is log(1.4) = 0.34 or more
+  # A weak profile cut beside the overhang gives way to it.
+  assert merge([14], [weak], 15, 4) == ([15], [proposer_geometric.OVERHANG_STRENGTH])
+  # A clear one at the overhang already cuts there.
+  assert merge([15], [strong], 15, 4) is None
+  # Any cut up to two slices above is dropped (a box lid's filled top face),
+  # a clear one two slices below kept (a bottle's neck under its cap).
+  assert merge([13, 17], [strong, strong], 15, 4)[0] == [13, 15]
+  # No room for another part.
+  assert merge([3, 8, 20], [strong] * 3, 15, 4) is None
+
+
 def test_a_plain_box_is_capped_at_its_top_and_bottom(cfg):
   # No profile cut along any axis: the end caps are taken along the standing
   # axis, not the longest (which named two of its sides "top" and "bottom").

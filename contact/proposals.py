@@ -51,7 +51,10 @@ def default_config() -> config_lib.ConfigDict:
       "json_dir": "",             # json backend: folder of <object_id>.json
       "geometric": {
           "max_parts": 4,
-          "min_part_fraction": 0.03,  # of the surface area
+          # of the surface area; 3 % until the thirteenth session, which left
+          # small kettle lids and wine-glass stems inside their neighbours
+          # (docs/benchmarks/part_names.md)
+          "min_part_fraction": 0.02,
           "slices": 24,               # principal-axis profile resolution
           "jump_ratio": 0.12,         # relative radius jump that cuts a part
           # m above the object's lowest point that a part's top must reach to

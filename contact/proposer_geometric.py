@@ -205,14 +205,24 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
   d = np.where(body_slice[:, None], d, centroids[:, :2] - body_centre)
   r_face = np.linalg.norm(d, axis=1)
   total = areas.sum()
-  found = []
+  patches = []  # [faces, mean direction from the body's axis (2,)]
   for c in _face_adjacency_components(mesh, out):
     a = areas[c]
-    if a.sum() < cfg.min_part_fraction * total:
-      continue
     unit = d[c] / np.maximum(r_face[c], 1e-12)[:, None]
-    one_sided = np.linalg.norm((unit * a[:, None]).sum(0)) / a.sum()
-    if one_sided < 0.5:
+    heading = (unit * a[:, None]).sum(0) / a.sum()
+    if np.linalg.norm(heading) < 0.5:  # not one-sided: a rim, not a handle
+      continue
+    heading = heading / np.linalg.norm(heading)
+    # Patches leaving the body the same way are one part: a pan's handle can
+    # come out in two pieces, which were named "handle" and "spout".
+    same = [p for p in patches if heading @ p[1] > np.cos(np.radians(45))]
+    if same:
+      same[0][0] = np.concatenate([same[0][0], c])
+    else:
+      patches.append([c, heading])
+  found = []
+  for c, _ in patches:
+    if areas[c].sum() < cfg.min_part_fraction * total:
       continue
     reach = float(np.max(r_face[c]) / body_r)
     found.append((c, float(np.log(max(reach, 1.0)) + 0.3)))

@@ -157,6 +157,14 @@ def _roundness(q: np.ndarray) -> float:
   return _circle_fit(q, tol=0.1)[2]
 
 
+def _mean_direction(offsets: np.ndarray, weights: np.ndarray) -> np.ndarray:
+  """Weighted mean (2,) of the unit vectors of 2D `offsets` (N, 2) from an
+  axis: its length is near 1 for faces all on one side (a handle), near 0 for
+  faces all around (a rim, a ring)."""
+  unit = offsets / np.maximum(np.linalg.norm(offsets, axis=1), 1e-12)[:, None]
+  return (unit * weights[:, None]).sum(0) / weights.sum()
+
+
 def _protrusions(mesh, points, normals, centroids, areas, cfg):
   """Connected patches standing out from an upright round body.
 
@@ -207,9 +215,7 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
   total = areas.sum()
   patches = []  # [faces, mean direction from the body's axis (2,)]
   for c in _face_adjacency_components(mesh, out):
-    a = areas[c]
-    unit = d[c] / np.maximum(r_face[c], 1e-12)[:, None]
-    heading = (unit * a[:, None]).sum(0) / a.sum()
+    heading = _mean_direction(d[c], areas[c])
     if np.linalg.norm(heading) < 0.5:  # not one-sided: a rim, not a handle
       continue
     heading = heading / np.linalg.norm(heading)
@@ -308,9 +314,7 @@ def _overhang_cuts(t_face: np.ndarray, height: np.ndarray, down: np.ndarray,
     # Around the axis, not beside it: a ring's or a disk's faces point every
     # way from the centre (near 0), the underside of a kettle's handle arching
     # over its lid one way (near 1).
-    r = np.linalg.norm(q_face[sel], axis=1)
-    unit = q_face[sel] / np.maximum(r, 1e-12)[:, None]
-    one_sided = np.linalg.norm((unit * a[:, None]).sum(0)) / a.sum()
+    one_sided = np.linalg.norm(_mean_direction(q_face[sel], a))
     if np.linalg.norm(centre) <= OVERHANG_CENTRED * width and one_sided < 0.5:
       per_edge = [areas[level & (edge == e)].sum() for e in run]
       cuts.append(int(run[int(np.argmax(per_edge))]) - 1)

@@ -26,10 +26,12 @@ help:
 	@echo "make report   # docs/results/train.json + docs/benchmarks/train.md from RUN_DIR's logs"
 	@echo "make ablate   # the paper's ablation table"
 
-$(STAMP): pyproject.toml
+# warp: MuJoCo Warp runs on the CPU too, so the tests check impl="warp" against
+# MuJoCo C (tests/test_envs_warp.py), the path every GPU run takes.
+$(STAMP): pyproject.toml Makefile
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade "pip>=24"
-	$(PY) -m pip install --quiet -e ".[test,vlm,bench]"
+	$(PY) -m pip install --quiet -e ".[test,vlm,bench,warp]"
 	touch $(STAMP)
 
 venv: $(STAMP)

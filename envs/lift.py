@@ -28,6 +28,7 @@ import numpy as np
 from second_grasp_jax import config as config_lib
 from second_grasp_jax.envs import hand as hand_lib
 from second_grasp_jax.envs import object_bank as bank_lib
+from second_grasp_jax.envs import physics_c
 from second_grasp_jax.envs import rewards
 from second_grasp_jax.envs import scene as scene_lib
 from second_grasp_jax.progress import warn
@@ -76,7 +77,9 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
     raise ValueError(f"unknown env {name!r}; known: {sorted(HAND_FOR_ENV)}")
   return config_lib.locked(dict(
       hand=HAND_FOR_ENV[name],
-      impl="jax",                 # "jax" (CPU/GPU) or "warp" (MuJoCo Warp, GPU)
+      # "jax" (CPU/GPU), "warp" (MuJoCo Warp, GPU) or "c" (MuJoCo's C engine
+      # through a host callback: the reference physics, for evaluation)
+      impl="jax",
       # MuJoCo Warp allocates contacts for all worlds at once (naconmax =
       # contacts_per_world * max_worlds) and constraints per world (njmax);
       # what overflows is dropped. A scripted grasp of 8-piece procedural
@@ -183,8 +186,11 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
 
   if cfg.hand not in hand_lib.HAND_NAMES:
     bad("hand", f"not one of {hand_lib.HAND_NAMES}")
-  if cfg.impl not in ("jax", "warp"):
-    bad("impl", "must be 'jax' or 'warp'")
+  if cfg.impl not in ("jax", "warp", "c"):
+    bad("impl", "must be 'jax', 'warp' or 'c'")
+  if cfg.impl == "c" and cfg.randomize.mass_scale[0] != cfg.randomize.mass_scale[1]:
+    bad("randomize.mass_scale", "impl='c' (for evaluation) caches one C model "
+        "per row: give one mass factor (lo == hi)")
   for key in ("warp.max_worlds", "warp.contacts_per_world", "warp.njmax"):
     if not cfg_get(key) >= 1:
       bad(key, "must be >= 1")
@@ -296,8 +302,12 @@ class LiftEnv:
             "env.impl='warp' needs MuJoCo Warp, which needs warp-lang: pip "
             "install -e '.[warp]' (warp-lang==1.19.0; fast on a GPU, also runs "
             f"on the CPU), or use impl='jax' ({type(e).__name__}: {e})") from e
-    self._mjx_model = mjx.put_model(self._mj_model, impl=config.impl)
+    # impl="c": C steps the physics; MJX's jax impl computes the rest.
+    self._mjx_model = mjx.put_model(
+        self._mj_model, impl="jax" if config.impl == "c" else config.impl)
     self._n_substeps = int(round(config.ctrl_dt / config.sim_dt))
+    self._c_substeps = (physics_c.CSubsteps(self.mj_model_for_row, self._n_substeps)
+                        if config.impl == "c" else None)
     self.row_names: list[str] = []
     self.skipped: list[str] = []
     nq_hand = len(self._idx.hand_qpos)
@@ -471,14 +481,15 @@ class LiftEnv:
     lo, hi = (float(v) for v in self._config.randomize.mass_scale)
     return jnp.exp(jax.random.uniform(key, (), minval=np.log(lo), maxval=np.log(hi)))
 
-  def mj_model_for_row(self, row: int) -> mujoco.MjModel:
-    """A MuJoCo (C) copy of the scene holding bank row `row` as its object.
+  def mj_model_for_row(self, row: int, mass_scale: float = 1.0) -> mujoco.MjModel:
+    """A MuJoCo (C) copy of the scene holding bank row `row` as its object
+    (mass times `mass_scale`).
 
     The object fields come from `world_model`, the one place that writes a
     row into a model; `mj_setConst` recomputes what derives from them. For
     rendering a world and for C-side checks (`envs.budget`).
     """
-    world = self.world_model(jnp.asarray(row, jnp.int32))
+    world = self.world_model(jnp.asarray(row, jnp.int32), mass_scale)
     m = copy.deepcopy(self._mj_model)
     for field in _ROW_FIELDS:
       getattr(m, field)[:] = np.asarray(getattr(world, field))
@@ -651,7 +662,7 @@ class LiftEnv:
                                ctrl=ctrl)
     # Kinematics is all the observation needs (step runs the full pipeline);
     # it keeps reset cheap to compile. MuJoCo Warp gets the full forward.
-    if cfg.impl == "jax":
+    if cfg.impl != "warp":
       data = mjx.kinematics(model, data)
     else:
       data = mjx.forward(model, data)
@@ -703,8 +714,11 @@ class LiftEnv:
         action * self._action_scale[self._action_to_ctrl])
     ctrl = jnp.clip(ctrl, self._ctrl_lo, self._ctrl_hi)
     data = data.replace(ctrl=ctrl)
-    data = jax.lax.fori_loop(0, self._n_substeps,
-                             lambda _, d: mjx.step(model, d), data)
+    if self._c_substeps is not None:
+      data = physics_c.step(self._c_substeps, model, data, row, info["mass_scale"])
+    else:
+      data = jax.lax.fori_loop(0, self._n_substeps,
+                               lambda _, d: mjx.step(model, d), data)
 
     q = self._quantities(data, info)
     terms, extras = self._reward_terms(q, info, action)

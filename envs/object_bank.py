@@ -508,8 +508,25 @@ def write_object(model, bank: ObjectBank, row: jax.Array, geom_ids: np.ndarray,
       "dof_invweight0": model.dof_invweight0.at[dof_adr:dof_adr + 6].set(
           jnp.repeat(bank.dof_invweight[row] / mass_scale, 3)),
   }
-  aabb = getattr(model, "geom_aabb", None)
-  if aabb is not None and aabb.ndim == 2 and aabb.shape[-1] == 6:
-    fields["geom_aabb"] = aabb.at[geom_ids].set(
-        jnp.concatenate([jnp.zeros_like(half), half], -1))
+  fields.update(_aabb_field(model, geom_ids, half))
   return model.tree_replace(fields)
+
+
+def _aabb_field(model, geom_ids: np.ndarray, half: jax.Array) -> dict[str, jax.Array]:
+  """`geom_aabb` with the object's boxes written: centred on the geom frame,
+  `half` (P, 3) wide.
+
+  MJX's jax impl stores it as (ngeom, 6) (centre, half size) and MuJoCo Warp as
+  (ngeom, 2, 3). Warp's broadphase culls pairs by it, so a stale entry (the
+  template's 2 cm boxes) made the hand pass through every larger object there.
+  """
+  aabb = getattr(model, "geom_aabb", None)
+  if aabb is None:
+    return {}
+  box = jnp.stack([jnp.zeros_like(half), half], -2)  # (P, 2, 3)
+  if aabb.shape[1:] == (2, 3):
+    return {"geom_aabb": aabb.at[geom_ids].set(box)}
+  if aabb.shape[1:] == (6,):
+    return {"geom_aabb": aabb.at[geom_ids].set(box.reshape(-1, 6))}
+  raise ValueError(f"geom_aabb of shape {aabb.shape}: expected (ngeom, 6) or "
+                   "(ngeom, 2, 3); this MJX version lays it out otherwise")

@@ -268,10 +268,15 @@ def test_bad_config_names_the_key():
     envs.load("ShadowLift", config_overrides={"impl": "cuda"})
   with pytest.raises(ValueError, match="ctrl_dt"):
     envs.load("ShadowLift", config_overrides={"sim_dt": 0.007})
-  with pytest.raises(ValueError, match="warp"):
-    envs.load("ShadowLift", config_overrides={"impl": "warp", **SMALL})
   with pytest.raises(ValueError, match="Nope"):
     envs.load("NopeLift")
+
+
+def test_impl_warp_without_warp_says_what_to_install(monkeypatch):
+  import sys  # pylint: disable=g-import-not-at-top
+  monkeypatch.setitem(sys.modules, "mujoco_warp", None)  # import fails as if absent
+  with pytest.raises(ValueError, match="warp-lang"):
+    envs.load("ShadowLift", config_overrides={"impl": "warp", **SMALL})
 
 
 def _write_run(tmp_path, nq_hand, num_tips):

@@ -1,7 +1,8 @@
-"""impl="warp" (MuJoCo Warp through MJX) agrees with impl="jax" on the lift env.
+"""impl="warp" (MuJoCo Warp through MJX) agrees with impl="jax" and with
+MuJoCo C (impl="c") on the lift env.
 
-MuJoCo Warp also runs on the CPU, slowly; this test runs where `warp-lang` is
-installed (`pip install -e '.[warp]'`) and is skipped elsewhere (CI).
+MuJoCo Warp also runs on the CPU, slowly; `make test` installs it (the `warp`
+extra), and these tests are skipped where `warp-lang` is missing.
 """
 
 import jax
@@ -12,6 +13,7 @@ import pytest
 pytest.importorskip("warp")
 
 from second_grasp_jax import envs  # pylint: disable=g-import-not-at-top
+import physics_reference as ref  # pylint: disable=g-import-not-at-top
 
 ROWS = np.array([0, 1, 2], np.int32)
 
@@ -42,3 +44,18 @@ def test_warp_matches_jax_per_world_objects():
   assert float(jnp.sum(s_warp.metrics["nan_resets"])) == 0.0
   np.testing.assert_allclose(np.asarray(s_warp.metrics["reward/approach"]),
                              np.asarray(s_jax.metrics["reward/approach"]), atol=0.05)
+
+
+def test_warp_pushes_the_object_like_c():
+  """Hand-object contacts far from an object box's centre: MJX's warp impl
+  matches MuJoCo C. Until geom_aabb was written in Warp's (ngeom, 2, 3) layout
+  the template's 2 cm bounds culled them (error 1.0: no push at all)."""
+  bank = ref.big_box_bank(ref.load_env("jax"))
+  env_c, env_w = ref.load_env("c", bank), ref.load_env("warp", bank)
+  state_c, _ = ref.pressed_state(env_c)
+  state_w, _ = ref.pressed_state(env_w)
+  qvel_c = ref.one_step(env_c, state_c)
+  qvel_w = ref.one_step(env_w, state_w)
+  # 0.16 when written (37 contacts, 1 cm deep; at 4 mm deep 1e-6), the jax
+  # impl 0.14: contact placement differs a little between the engines.
+  assert ref.object_push_error(env_w, qvel_w, qvel_c, ref.free_step(env_c, state_c)) < 0.3

@@ -196,13 +196,13 @@ def test_an_exported_policy_json_loads_the_config_it_was_trained_with(tmp_path):
   assert cfg.eval.episodes_per_object == 1
 
 
-def test_a_warp_policy_evaluates_under_jax_on_the_cpu_only():
+def test_a_warp_policy_evaluates_under_c_on_the_cpu_only():
   from second_grasp_jax.train import evaluate_cli
   cfg = config.load("gpu")
   assert "impl=warp" in cfg.env.overrides
   on_cpu = evaluate_cli.cpu_impl_overrides(cfg, "cpu")
-  assert "impl=warp" not in on_cpu and "impl=jax" in on_cpu
-  assert [o for o in on_cpu if o != "impl=jax"] == [
+  assert "impl=warp" not in on_cpu and "impl=c" in on_cpu
+  assert [o for o in on_cpu if o != "impl=c"] == [
       o for o in cfg.env.overrides if o != "impl=warp"]  # the rest kept, in order
   assert evaluate_cli.cpu_impl_overrides(cfg, "gpu") == tuple(cfg.env.overrides)
 

@@ -155,6 +155,9 @@ def _base() -> dict[str, Any]:
           "object_scale": 1.0,
           "mass_scale": 1.0,
           "categories": (),
+          # The physics to evaluate under ("": the env's; "jax", "warp", or
+          # "c": MuJoCo's C engine, the reference both MJX impls approximate).
+          "impl": "",
           "confidence": 0.95,
           "bootstrap_samples": 2000,
           "num_videos": 2,
@@ -302,3 +305,5 @@ def validate(cfg: cfglib.ConfigDict) -> None:
                      "use valid | valid_semantic | valid_raw")
   if cfg.eval.success_steps < 1:
     raise ValueError("eval.success_steps must be >= 1")
+  if cfg.eval.impl not in ("", "jax", "warp", "c"):
+    raise ValueError(f"eval.impl {cfg.eval.impl!r}: use '' (the env's) | jax | warp | c")

@@ -96,13 +96,17 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   `randomize.pseudo_pose_reset` in env.overrides) are switched off. For
   diagnosis, `eval.object_scale` / `eval.mass_scale` (default 1) evaluate every
   object at one uniform size (mass x s^3 with it) / one mass factor, and
-  `eval.categories` (default: all) keeps only those categories' rows.
+  `eval.categories` (default: all) keeps only those categories' rows;
+  `eval.impl` (default: the env's) picks the physics, e.g. "c" for MuJoCo's C
+  engine (envs/physics_c.py).
   """
   ev = cfg.eval
   size, mass = float(ev.object_scale), float(ev.mass_scale)
-  env = _load_full(cfg, dirs, {"randomize.mass_scale": (mass, mass),
-                               "randomize.object_scales": (size,),
-                               "randomize.pseudo_pose_reset": 0.0})
+  extra = {"randomize.mass_scale": (mass, mass), "randomize.object_scales": (size,),
+           "randomize.pseudo_pose_reset": 0.0}
+  if ev.impl:
+    extra["impl"] = str(ev.impl)
+  env = _load_full(cfg, dirs, extra)
   objects_dir = pathlib.Path(dirs["objects"])
   splits = object_splits(objects_dir)
   keep = tuple(ev.categories)

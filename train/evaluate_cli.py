@@ -15,15 +15,15 @@ def _config(config_arg: str, run_dir: pathlib.Path, overrides):
 
 
 def cpu_impl_overrides(cfg, backend: str) -> tuple[str, ...]:
-  """`cfg.env.overrides` with impl=warp swapped for impl=jax on a CPU backend
-  (MuJoCo Warp needs a GPU), so a GPU-trained policy evaluates anywhere. The
-  two impls' contact physics differ: such figures rank conditions, they do
-  not reproduce the GPU's (docs/benchmarks/train.md)."""
+  """`cfg.env.overrides` with impl=warp swapped for impl=c (MuJoCo's C engine,
+  the reference physics; faster than MJX's jax impl on a CPU) on a CPU backend,
+  where MuJoCo Warp is slow, so a GPU-trained policy evaluates anywhere.
+  `eval.impl` picks another."""
   from second_grasp_jax import config as cfglib
   over = tuple(cfg.env.overrides)
   if backend != "cpu":
     return over
-  return tuple("impl=jax" if cfglib.parse_overrides([o]).get("impl") == "warp" else o
+  return tuple("impl=c" if cfglib.parse_overrides([o]).get("impl") == "warp" else o
                for o in over)
 
 
@@ -51,9 +51,9 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
     from second_grasp_jax.train import config
     cfg = config.load(str(policy_dir / "policy.json"), overrides)
   swapped = cpu_impl_overrides(cfg, jax.default_backend())
-  if swapped != tuple(cfg.env.overrides):
-    print("eval: the policy was trained under impl=warp, which needs a GPU; "
-          "evaluating under impl=jax on this CPU (contact physics differ)")
+  if swapped != tuple(cfg.env.overrides) and not cfg.eval.impl:
+    print("eval: the policy was trained under impl=warp (MuJoCo Warp, slow on a "
+          "CPU); evaluating under impl=c (MuJoCo's C engine) on this CPU")
     cfg = cfglib.apply_overrides(cfg, {"env.overrides": swapped})
   if objects_dir is None:
     dirs = {s: pipeline.stage_dir(run_dir, s, cfg) for s in pipeline.STAGES}

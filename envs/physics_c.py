@@ -1,10 +1,10 @@
 """MuJoCo's C engine as the lift env's physics (`env.impl="c"`): the reference.
 
-The two MJX impls disagree where contact is rich: one policy trained under
-MuJoCo Warp lifts the unseen kettles in 52 % of episodes there and in 4.4 %
-under MJX's jax impl (docs/benchmarks/train.md). MuJoCo C is the engine both
-re-implement, so rolling a policy out with `mj_step` doing the physics tells
-which impl a result can be trusted under. The observation, reward and success
+MuJoCo C is the engine both MJX impls re-implement, so rolling a policy out
+with `mj_step` doing the physics tells which impl a result can be trusted
+under. It found the env's Warp bug of 2026-12-17 (one policy lifted the
+unseen kettles in 52 % of episodes under Warp, in 1.3 % under C: every object
+box's collision bounds had stayed at 2 cm there; docs/benchmarks/train.md). The observation, reward and success
 rule stay the env's jitted code; only the substeps go to C, through
 `jax.pure_callback`, one world at a time on the host. It is for evaluation
 (hundreds of control steps per second on a CPU), not training.

@@ -33,7 +33,7 @@ def big_box_bank(env_for_sizes) -> object_bank.ObjectBank:
                       box_half=half),
       pts, np.ones(16), hand, np.repeat(top[None], num_tips, 0),
       env_for_sizes.config.max_boxes, max_points=env_for_sizes.config.max_points)
-  return object_bank._stack([row])  # pylint: disable=protected-access
+  return object_bank.from_rows([row])
 
 
 def load_env(impl: str, bank=None, **overrides):

@@ -145,6 +145,8 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # times a log-uniform factor in [lo, hi]; (1, 1): the objects as made.
       # object_scales: each loaded (object, intent) row is repeated at each of
       # these uniform scales (object_bank.scaled_inputs); (1,): as made.
+      # max_scaled_extent > 0 (m): copies whose half bounding-box diagonal
+      # would exceed it are left out (object_bank.load); 0: no limit.
       # pseudo_pose_reset: the share of worlds (drawn at reset, kept across
       # auto-resets) whose hand starts at the pseudo pose's wrist orientation
       # and xy (turned with the object's spawn yaw), fingers open, raised until
@@ -153,7 +155,7 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # guidance terms are near zero (docs/benchmarks/train.md). Training only:
       # evaluation starts every world at the default pose.
       randomize=dict(mass_scale=(1.0, 1.0), object_scales=(1.0,),
-                     pseudo_pose_reset=0.0),
+                     max_scaled_extent=0.0, pseudo_pose_reset=0.0),
       # region_in_world: the actor also sees the requested region where the
       # hand is: its centroid relative to the palm, its principal axis in the
       # world frame, each fingertip relative to the centroid and each
@@ -231,6 +233,8 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
   if not scales or not all(isinstance(v, (int, float)) and 0.2 <= v <= 5
                            for v in scales):
     bad("randomize.object_scales", "needs one or more scales in [0.2, 5]")
+  if not cfg.randomize.max_scaled_extent >= 0:
+    bad("randomize.max_scaled_extent", "must be >= 0 (m; 0: no limit)")
 
 
 def wrist_fk(chain: scene_lib.WristChain, q: jax.Array):
@@ -318,7 +322,8 @@ class LiftEnv:
         bank, self.row_names, self.skipped = bank_lib.load(
             d.objects_dir, d.contact_dir, d.pseudo_pose_dir, config.max_boxes,
             nq_hand, num_tips, max_points=config.max_points,
-            scales=tuple(float(v) for v in config.randomize.object_scales))
+            scales=tuple(float(v) for v in config.randomize.object_scales),
+            max_scaled_extent=float(config.randomize.max_scaled_extent))
       else:
         bank = bank_lib.synthetic(d.synthetic_objects, config.max_boxes, nq_hand,
                                   num_tips, seed=d.seed)

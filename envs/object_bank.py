@@ -416,8 +416,21 @@ def _manifest_objects(objects_dir: pathlib.Path) -> list[tuple[str, pathlib.Path
           for o in manifest["objects"]]
 
 
+def half_diagonal(collision: Mapping[str, Any]) -> float:
+  """Half the diagonal (m) of the axis-aligned bounding box of an object's boxes
+  (the pieces with vertices where `piece_nverts` is given)."""
+  c, q, h = (np.asarray(collision[k], np.float64)
+             for k in ("box_center", "box_quat", "box_half"))
+  if "piece_nverts" in collision:
+    used = np.asarray(collision["piece_nverts"]) > 0
+    c, q, h = c[used], q[used], h[used]
+  corners = box_corners(c, q, h).reshape(-1, 3)
+  return 0.5 * float(np.linalg.norm(corners.max(0) - corners.min(0)))
+
+
 def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
-         num_fingers: int, max_points: int = 64, scales: Sequence[float] = (1.0,)
+         num_fingers: int, max_points: int = 64, scales: Sequence[float] = (1.0,),
+         max_scaled_extent: float = 0.0
          ) -> tuple[ObjectBank, list[str], list[str]]:
   """Builds the bank from a run's objects/, contact/ and ik/<hand>/ folders.
 
@@ -425,6 +438,9 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
   are aligned with it. A row whose files are missing or unusable is skipped with
   a warning naming it. With several `scales`, each row is repeated once per
   scale (`scaled_inputs`), scale-major within the row: K = M x len(scales).
+  `max_scaled_extent` > 0 (m) leaves out the copies (scale != 1) whose
+  `half_diagonal` would exceed it: x2 of a jar is a kettle-sized training
+  object, x2 of a 30 cm hammer is no household object.
 
   Returns:
     (bank, row_names "<object_id>#<intent>" ("...@x<s>" for s != 1), skipped
@@ -459,7 +475,11 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
       targets = poses.get("fingertip_targets")
       targets = (np.zeros((num_fingers, 3)) if targets is None
                  else targets[r][:num_fingers])
+      extent = half_diagonal(cache[oi])
       for scale in scales:
+        if (scale != 1.0 and max_scaled_extent > 0
+            and scale * extent > max_scaled_extent):
+          continue
         col, pts, h, tgt = scaled_inputs(cache[oi], maps["points"][r],
                                          maps["valid"][r], poses["h"][r], targets,
                                          scale)

@@ -485,6 +485,21 @@ def test_object_scales_repeat_each_row_scaled_about_the_origin(tmp_path, env):
            for k in (2, 3)]
   np.testing.assert_allclose(wrist[1] - wrist[0], (s - 1) * centroid, atol=1e-6)
   np.testing.assert_allclose(b.pseudo_h[3, 6:], b.pseudo_h[2, 6:])
+  # max_scaled_extent: a copy whose half diagonal would pass it is left out;
+  # the object as made (x1) always stays.
+  extent = {name: object_bank.half_diagonal(dict(np.load(objects / name / "collision.npz")))
+            for name in ("cube", "bar")}
+  np.testing.assert_allclose(extent["cube"], 0.03 * np.sqrt(3), rtol=1e-9)
+  np.testing.assert_allclose(extent["bar"], np.linalg.norm([0.08, 0.03, 0.015]),
+                             rtol=1e-9)
+  cap = 1.25 * 0.5 * (extent["cube"] + extent["bar"])
+  capped = envs.load("ShadowLift", config_overrides={
+      **SMALL, **dirs, "randomize.object_scales": (1.0, 1.25),
+      "randomize.max_scaled_extent": cap})
+  assert capped.row_names == ["cube#0", "cube#0@x1.25", "bar#0", "bar#1"]
+  with pytest.raises(ValueError, match="randomize.max_scaled_extent"):
+    envs.load("ShadowLift", config_overrides={**SMALL, **dirs,
+                                              "randomize.max_scaled_extent": -1.0})
   with pytest.raises(ValueError, match="randomize.object_scales"):
     envs.load("ShadowLift", config_overrides={**SMALL, **dirs,
                                               "randomize.object_scales": ()})

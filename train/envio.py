@@ -103,7 +103,7 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   ev = cfg.eval
   size, mass = float(ev.object_scale), float(ev.mass_scale)
   extra = {"randomize.mass_scale": (mass, mass), "randomize.object_scales": (size,),
-           "randomize.pseudo_pose_reset": 0.0}
+           "randomize.max_scaled_extent": 0.0, "randomize.pseudo_pose_reset": 0.0}
   if ev.impl:
     extra["impl"] = str(ev.impl)
   env = _load_full(cfg, dirs, extra)

@@ -171,6 +171,9 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
           objects_dir="", contact_dir="", pseudo_pose_dir="",
           synthetic_objects=16,   # used when no data dirs are given
           seed=0,
+          # > 0 (m): objects whose half bounding-box diagonal exceeds it load
+          # scaled down to it (the paper rescales its objects to 6-15 cm: 0.15)
+          max_extent=0.0,
       ),
   ))
 
@@ -233,6 +236,8 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
   if not scales or not all(isinstance(v, (int, float)) and 0.2 <= v <= 5
                            for v in scales):
     bad("randomize.object_scales", "needs one or more scales in [0.2, 5]")
+  if not cfg.data.max_extent >= 0:
+    bad("data.max_extent", "must be >= 0 (m; 0: objects as made)")
   if not cfg.randomize.max_scaled_extent >= 0:
     bad("randomize.max_scaled_extent", "must be >= 0 (m; 0: no limit)")
 
@@ -323,7 +328,8 @@ class LiftEnv:
             d.objects_dir, d.contact_dir, d.pseudo_pose_dir, config.max_boxes,
             nq_hand, num_tips, max_points=config.max_points,
             scales=tuple(float(v) for v in config.randomize.object_scales),
-            max_scaled_extent=float(config.randomize.max_scaled_extent))
+            max_scaled_extent=float(config.randomize.max_scaled_extent),
+            max_extent=float(d.max_extent))
       else:
         bank = bank_lib.synthetic(d.synthetic_objects, config.max_boxes, nq_hand,
                                   num_tips, seed=d.seed)

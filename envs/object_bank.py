@@ -430,7 +430,7 @@ def half_diagonal(collision: Mapping[str, Any]) -> float:
 
 def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
          num_fingers: int, max_points: int = 64, scales: Sequence[float] = (1.0,),
-         max_scaled_extent: float = 0.0
+         max_scaled_extent: float = 0.0, max_extent: float = 0.0
          ) -> tuple[ObjectBank, list[str], list[str]]:
   """Builds the bank from a run's objects/, contact/ and ik/<hand>/ folders.
 
@@ -441,6 +441,8 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
   `max_scaled_extent` > 0 (m) leaves out the copies (scale != 1) whose
   `half_diagonal` would exceed it: x2 of a jar is a kettle-sized training
   object, x2 of a 30 cm hammer is no household object.
+  `max_extent` > 0 (m) first scales each object whose half diagonal exceeds it
+  down to it, as the paper's protocol rescales objects to 6-15 cm (0.15).
 
   Returns:
     (bank, row_names "<object_id>#<intent>" ("...@x<s>" for s != 1), skipped
@@ -476,10 +478,13 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
       targets = (np.zeros((num_fingers, 3)) if targets is None
                  else targets[r][:num_fingers])
       extent = half_diagonal(cache[oi])
-      for scale in scales:
-        if (scale != 1.0 and max_scaled_extent > 0
-            and scale * extent > max_scaled_extent):
+      fit = (min(1.0, max_extent / extent) if max_extent > 0 and extent > 0
+             else 1.0)
+      for copy in scales:
+        if (copy != 1.0 and max_scaled_extent > 0
+            and copy * fit * extent > max_scaled_extent):
           continue
+        scale = copy * fit
         col, pts, h, tgt = scaled_inputs(cache[oi], maps["points"][r],
                                          maps["valid"][r], poses["h"][r], targets,
                                          scale)

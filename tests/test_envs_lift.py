@@ -497,6 +497,17 @@ def test_object_scales_repeat_each_row_scaled_about_the_origin(tmp_path, env):
       **SMALL, **dirs, "randomize.object_scales": (1.0, 1.25),
       "randomize.max_scaled_extent": cap})
   assert capped.row_names == ["cube#0", "cube#0@x1.25", "bar#0", "bar#1"]
+  # data.max_extent: an object larger than it loads scaled down to it
+  fitted = envs.load("ShadowLift", config_overrides={**SMALL, **dirs,
+                                                     "data.max_extent": cap / 1.25})
+  fb = fitted.bank
+  s_bar = cap / 1.25 / extent["bar"]
+  assert fitted.row_names == ["cube#0", f"bar#0@x{s_bar:g}", f"bar#1@x{s_bar:g}"]
+  np.testing.assert_allclose(fb.box_half[0], e.bank.box_half[0])
+  np.testing.assert_allclose(fb.box_half[1], s_bar * e.bank.box_half[2], rtol=1e-6)
+  np.testing.assert_allclose(fb.mass[1], s_bar ** 3 * e.bank.mass[2], rtol=1e-5)
+  with pytest.raises(ValueError, match="data.max_extent"):
+    envs.load("ShadowLift", config_overrides={**SMALL, **dirs, "data.max_extent": -1.0})
   with pytest.raises(ValueError, match="randomize.max_scaled_extent"):
     envs.load("ShadowLift", config_overrides={**SMALL, **dirs,
                                               "randomize.max_scaled_extent": -1.0})

@@ -339,7 +339,7 @@ def test_eval_diagnosis_keys_set_size_mass_and_categories(monkeypatch, tmp_path)
   from second_grasp_jax import envs, objects
   from second_grasp_jax.train import envio
   cfg = config.load("cpu-smoke", ["eval.object_scale=0.6", "eval.mass_scale=0.5",
-                                  "eval.categories=('kettle',)"])
+                                  "eval.categories=('kettle',)", "eval.max_extent=0.15"])
   dirs = {k: tmp_path / k for k in ("objects", "contact", "ik")}
   seen = {}
   bank = types.SimpleNamespace(object_index=np.array([0, 1, 1, 2]))
@@ -352,7 +352,10 @@ def test_eval_diagnosis_keys_set_size_mass_and_categories(monkeypatch, tmp_path)
   env, rows = envio.eval_env(cfg, dirs)("test_unseen")
   assert seen["randomize.mass_scale"] == (0.5, 0.5)
   assert seen["randomize.object_scales"] == (0.6,)
+  assert seen["data.max_extent"] == 0.15 and seen["randomize.max_scaled_extent"] == 0
   np.testing.assert_array_equal(rows, [1, 2, 3])  # object 0 (the mug) left out
+  with pytest.raises(ValueError, match="eval.max_extent"):
+    config.load("cpu-smoke", ["eval.max_extent=-0.1"])
   bad = config.load("cpu-smoke", ["eval.categories=('teapot',)"])
   with pytest.raises(ValueError, match="teapot"):
     envio.eval_env(bad, dirs)

@@ -154,6 +154,10 @@ def _base() -> dict[str, Any]:
           # (mass x s^3) and mass factor, only these categories (empty: all).
           "object_scale": 1.0,
           "mass_scale": 1.0,
+          # > 0 (m): objects larger than this half diagonal are evaluated
+          # scaled down to it first; 0.15 is the paper's protocol (objects
+          # rescaled to 6-15 cm), 0 evaluates them as made.
+          "max_extent": 0.0,
           "categories": (),
           # The physics to evaluate under ("": the env's; "jax", "warp", or
           # "c": MuJoCo's C engine, the reference both MJX impls approximate).
@@ -307,3 +311,6 @@ def validate(cfg: cfglib.ConfigDict) -> None:
     raise ValueError("eval.success_steps must be >= 1")
   if cfg.eval.impl not in ("", "jax", "warp", "c"):
     raise ValueError(f"eval.impl {cfg.eval.impl!r}: use '' (the env's) | jax | warp | c")
+  if not cfg.eval.max_extent >= 0:
+    raise ValueError(f"eval.max_extent {cfg.eval.max_extent!r}: needs metres >= 0 "
+                     "(0: the objects as made)")

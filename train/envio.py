@@ -95,7 +95,9 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   (`randomize.mass_scale`, `randomize.object_scales`,
   `randomize.pseudo_pose_reset` in env.overrides) are switched off. For
   diagnosis, `eval.object_scale` / `eval.mass_scale` (default 1) evaluate every
-  object at one uniform size (mass x s^3 with it) / one mass factor, and
+  object at one uniform size (mass x s^3 with it) / one mass factor,
+  `eval.max_extent` (m, default 0: off) scales the objects larger than that
+  half diagonal down to it (the paper's protocol: 0.15), and
   `eval.categories` (default: all) keeps only those categories' rows;
   `eval.impl` (default: the env's) picks the physics, e.g. "c" for MuJoCo's C
   engine (envs/physics_c.py).
@@ -103,7 +105,8 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   ev = cfg.eval
   size, mass = float(ev.object_scale), float(ev.mass_scale)
   extra = {"randomize.mass_scale": (mass, mass), "randomize.object_scales": (size,),
-           "randomize.max_scaled_extent": 0.0, "randomize.pseudo_pose_reset": 0.0}
+           "randomize.max_scaled_extent": 0.0, "randomize.pseudo_pose_reset": 0.0,
+           "data.max_extent": float(ev.max_extent)}
   if ev.impl:
     extra["impl"] = str(ev.impl)
   env = _load_full(cfg, dirs, extra)

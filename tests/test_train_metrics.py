@@ -208,3 +208,15 @@ def test_intent_rows_pool_by_category_and_part():
       "overall": evaluate.summarize_records(rec, cfg), "per_category": {},
       "intents": {}, "intent_parts": parts}}})
   assert "| mug:handle | 4 | 25.0 [" in md
+
+
+def test_conditions_name_what_departs_from_the_objects_as_made():
+  from second_grasp_jax.train import config as train_config
+  assert evaluate.conditions(train_config.load("cpu-smoke").eval) == []
+  ev = train_config.load("cpu-smoke", ["eval.max_extent=0.15", "eval.object_scale=0.8",
+                                       "eval.mass_scale=0.25",
+                                       "eval.categories=('kettle',)"]).eval
+  assert evaluate.conditions(ev) == [
+      "objects larger than 0.15 m (half diagonal) scaled down to it (eval.max_extent)",
+      "every object at x0.8 size (eval.object_scale)", "masses x0.25 (eval.mass_scale)",
+      "categories kettle only (eval.categories)"]

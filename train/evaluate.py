@@ -341,6 +341,22 @@ def _intent_table(title: str, key: str, rows: Mapping[str, Mapping[str, Any]],
   return lines
 
 
+def conditions(ev) -> list[str]:
+  """How an evaluation departs from the objects as made (eval.md's note), e.g.
+  ["objects larger than 0.15 m (half diagonal) scaled down to it"]."""
+  out = []
+  if float(ev.max_extent) > 0:
+    out.append(f"objects larger than {float(ev.max_extent):g} m (half diagonal) "
+               "scaled down to it (eval.max_extent)")
+  if float(ev.object_scale) != 1.0:
+    out.append(f"every object at x{float(ev.object_scale):g} size (eval.object_scale)")
+  if float(ev.mass_scale) != 1.0:
+    out.append(f"masses x{float(ev.mass_scale):g} (eval.mass_scale)")
+  if tuple(ev.categories):
+    out.append(f"categories {', '.join(ev.categories)} only (eval.categories)")
+  return out
+
+
 def markdown_table(report: Mapping[str, Any]) -> str:
   """The eval.md text: one row per split, then per-category and intent rows."""
   head = ("| split | episodes | GSR % (20-step) | GSR % (latched) | mSAD cm | ISR % "
@@ -409,7 +425,8 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
                             "episode_length": cfg.ppo.episode_length,
                             "device": str(jax.devices()[0].device_kind),
                             "note": f"episode length {cfg.ppo.episode_length}, "
-                                    f"seeds {list(cfg.eval.seeds)}"}
+                                    f"seeds {list(cfg.eval.seeds)}"
+                                    + "".join(f"; {c}" for c in conditions(cfg.eval))}
   videos_left = int(cfg.eval.num_videos)
   compiled: dict[int, Any] = {}
   for split in splits or tuple(cfg.eval.splits):

@@ -417,15 +417,20 @@ def _manifest_objects(objects_dir: pathlib.Path) -> list[tuple[str, pathlib.Path
 
 
 def half_diagonal(collision: Mapping[str, Any]) -> float:
-  """Half the diagonal (m) of the axis-aligned bounding box of an object's boxes
-  (the pieces with vertices where `piece_nverts` is given)."""
-  c, q, h = (np.asarray(collision[k], np.float64)
-             for k in ("box_center", "box_quat", "box_half"))
-  if "piece_nverts" in collision:
-    used = np.asarray(collision["piece_nverts"]) > 0
-    c, q, h = c[used], q[used], h[used]
-  corners = box_corners(c, q, h).reshape(-1, 3)
-  return 0.5 * float(np.linalg.norm(corners.max(0) - corners.min(0)))
+  """Half the diagonal (m) of an object's axis-aligned bounding box.
+
+  Measured over its convex pieces' vertices (`piece_verts`, `piece_nverts`),
+  which span the mesh; without them over the boxes' corners, which overshoot
+  a round body (a kettle's boxes by up to 2 cm).
+  """
+  if "piece_verts" in collision and "piece_nverts" in collision:
+    counts = np.asarray(collision["piece_nverts"])
+    pts = np.concatenate([np.asarray(collision["piece_verts"], np.float64)[i, :n]
+                          for i, n in enumerate(counts) if n > 0] or [np.zeros((1, 3))])
+  else:
+    pts = box_corners(*(np.asarray(collision[k], np.float64)
+                        for k in ("box_center", "box_quat", "box_half"))).reshape(-1, 3)
+  return 0.5 * float(np.linalg.norm(pts.max(0) - pts.min(0)))
 
 
 def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,

@@ -646,3 +646,21 @@ def test_intent_term_is_the_bonus_weighted_by_the_steps_sad(env, first):
   np.testing.assert_allclose(extras["sad"], sad, rtol=1e-6)
   np.testing.assert_allclose(terms["intent"],
                              np.exp(-sad / env.config.reward.intent_scale), rtol=1e-5)
+
+
+def test_half_diagonal_spans_the_pieces_vertices_not_the_padding():
+  """With convex pieces the extent is their vertices' (padding rows and
+  vertices beyond piece_nverts ignored); without, the boxes' corners."""
+  rng = np.random.default_rng(0)
+  verts = np.zeros((3, 5, 3))
+  verts[0, :4] = rng.uniform(-0.05, 0.05, (4, 3))
+  verts[1, :2] = rng.uniform(-0.02, 0.08, (2, 3))
+  verts[0, 4] = verts[2] = 9.0  # beyond the counts: never read
+  col = {"piece_verts": verts, "piece_nverts": np.array([4, 2, 0]),
+         "box_center": np.zeros((3, 3)), "box_quat": np.tile([1.0, 0, 0, 0], (3, 1)),
+         "box_half": np.full((3, 3), 0.5)}
+  used = np.concatenate([verts[0, :4], verts[1, :2]])
+  np.testing.assert_allclose(object_bank.half_diagonal(col),
+                             0.5 * np.linalg.norm(np.ptp(used, axis=0)), rtol=1e-12)
+  del col["piece_verts"]
+  np.testing.assert_allclose(object_bank.half_diagonal(col), 0.5 * np.sqrt(3), rtol=1e-12)

@@ -421,7 +421,7 @@ def half_diagonal(collision: Mapping[str, Any]) -> float:
 
   Measured over its convex pieces' vertices (`piece_verts`, `piece_nverts`),
   which span the mesh; without them over the boxes' corners, which overshoot
-  a round body (a kettle's boxes by up to 2 cm).
+  a round body (the unseen kettles' boxes by 0.6-2.5 cm).
   """
   if "piece_verts" in collision and "piece_nverts" in collision:
     counts = np.asarray(collision["piece_nverts"])
@@ -431,6 +431,18 @@ def half_diagonal(collision: Mapping[str, Any]) -> float:
     pts = box_corners(*(np.asarray(collision[k], np.float64)
                         for k in ("box_center", "box_quat", "box_half"))).reshape(-1, 3)
   return 0.5 * float(np.linalg.norm(pts.max(0) - pts.min(0)))
+
+
+def _load_scales(collision: Mapping[str, Any], scales: Sequence[float],
+                 max_extent: float, max_scaled_extent: float) -> list[float]:
+  """The uniform scales one object's rows are loaded at (`load`'s rules)."""
+  if max_extent <= 0 and max_scaled_extent <= 0:
+    return list(scales)
+  extent = half_diagonal(collision)
+  fit = min(1.0, max_extent / extent) if max_extent > 0 and extent > 0 else 1.0
+  return [copy * fit for copy in scales
+          if copy == 1.0 or max_scaled_extent <= 0
+          or copy * fit * extent <= max_scaled_extent]
 
 
 def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
@@ -473,23 +485,19 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
                      f"the hand has {nq_hand} (wrong hand?)")
   rows, names, skipped = [], [], []
   cache: dict[int, dict] = {}
+  sizes: dict[int, list[float]] = {}  # per object: the scales its rows load at
   for r in range(m):
     oi, ki = int(maps["object_index"][r]), int(maps["intent_index"][r])
     name = f"{ids[oi] if 0 <= oi < len(ids) else oi}#{ki}"
     try:
       if oi not in cache:
-        cache[oi] = dict(np.load(records[oi][1]))
+        collision = dict(np.load(records[oi][1]))
+        sizes[oi] = _load_scales(collision, scales, max_extent, max_scaled_extent)
+        cache[oi] = collision
       targets = poses.get("fingertip_targets")
       targets = (np.zeros((num_fingers, 3)) if targets is None
                  else targets[r][:num_fingers])
-      extent = half_diagonal(cache[oi])
-      fit = (min(1.0, max_extent / extent) if max_extent > 0 and extent > 0
-             else 1.0)
-      for copy in scales:
-        if (copy != 1.0 and max_scaled_extent > 0
-            and copy * fit * extent > max_scaled_extent):
-          continue
-        scale = copy * fit
+      for scale in sizes[oi]:
         col, pts, h, tgt = scaled_inputs(cache[oi], maps["points"][r],
                                          maps["valid"][r], poses["h"][r], targets,
                                          scale)

@@ -424,9 +424,9 @@ def half_diagonal(collision: Mapping[str, Any]) -> float:
   a round body (the unseen kettles' boxes by 0.6-2.5 cm).
   """
   if "piece_verts" in collision and "piece_nverts" in collision:
-    counts = np.asarray(collision["piece_nverts"])
-    pts = np.concatenate([np.asarray(collision["piece_verts"], np.float64)[i, :n]
-                          for i, n in enumerate(counts) if n > 0] or [np.zeros((1, 3))])
+    verts = np.asarray(collision["piece_verts"], np.float64)  # (P, V, 3)
+    used = np.arange(verts.shape[1]) < np.asarray(collision["piece_nverts"])[:, None]
+    pts = verts[used] if used.any() else np.zeros((1, 3))
   else:
     pts = box_corners(*(np.asarray(collision[k], np.float64)
                         for k in ("box_center", "box_quat", "box_half"))).reshape(-1, 3)

@@ -152,6 +152,54 @@ def test_init_from_starts_a_fresh_run_from_another_runs_checkpoint(killed_and_re
   assert json.loads((tmp_path / "policy" / "policy.json").read_text())["init_from"] == record
 
 
+def test_init_from_an_exported_policy_acts_like_it_and_starts_the_value_fresh(
+    killed_and_resumed, tmp_path):
+  import json
+  import shutil
+  cfg, env, out, _, _, result = killed_and_resumed
+  export = tmp_path / "export"
+  shutil.copytree(out / "policy", export)
+  meta = json.loads((export / "policy.json").read_text())
+  meta["obs_layout"] = {"state": [["s", 0, 11]]}
+  (export / "policy.json").write_text(json.dumps(meta))
+  assert checkpoint.resolve(export) == export / "policy.npz"
+  # The critic's vector starts with the actor's, then 3 values of its own.
+  layout = {"state": [("s", 0, 11)],
+            "privileged_state": [("s", 0, 11), ("target", 11, 14)]}
+  tuned_cfg = config.load("cpu-smoke", OVERRIDES + [f"train.init_from={str(export)!r}"])
+  starts = []
+  ppo.train(env, tuned_cfg, tmp_path / "run", fingerprint="ft", obs_layout=layout,
+            policy_params_hook=lambda step, p: starts.append((step, p)))
+  step0, params0 = starts[0]
+  assert step0 == 0
+  states = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(4), 5))
+  expected = policy_lib.load_policy(export)(states.obs)
+  got, _ = result.make_policy(params0, deterministic=True)(states.obs,
+                                                          jax.random.PRNGKey(0))
+  np.testing.assert_allclose(np.asarray(got), np.asarray(expected), rtol=1e-5, atol=1e-6)
+  norm = params0[0]
+  critic_mean = np.asarray(norm.mean["privileged_state"])
+  critic_std = np.asarray(norm.std["privileged_state"])
+  np.testing.assert_array_equal(critic_mean[:11], np.asarray(norm.mean["state"]))
+  np.testing.assert_array_equal(critic_std[:11], np.asarray(norm.std["state"]))
+  assert np.all(critic_mean[11:] == 0) and np.all(critic_std[11:] == 1)
+  # The statistics weigh as many samples as the exporting run trained.
+  assert int(norm.count.to_numpy()) == meta["num_steps"] > 0
+  np.testing.assert_allclose(np.asarray(norm.summed_variance["state"]),
+                             np.asarray(norm.std["state"]) ** 2 * meta["num_steps"],
+                             rtol=1e-5)
+  obs_shapes, act = ppo.observation_shapes(env)
+  fresh_value = ppo.param_template(tuned_cfg, obs_shapes, act)[2]
+  for a, b in zip(jax.tree_util.tree_leaves(fresh_value),
+                  jax.tree_util.tree_leaves(params0[2])):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+  with pytest.raises(ValueError, match="init_from.*layers"):
+    wider = config.load("cpu-smoke", OVERRIDES + [
+        "network.policy_hidden_layer_sizes=(16, 16, 16)",
+        f"train.init_from={str(export)!r}"])
+    ppo.initial_params(wider, ppo.param_template(wider, obs_shapes, act))
+
+
 def test_init_from_names_a_missing_or_mismatched_checkpoint(killed_and_resumed, tmp_path):
   cfg, env, out, _, _, _ = killed_and_resumed
   with pytest.raises(FileNotFoundError, match="no checkpoint"):

@@ -111,7 +111,8 @@ def load(npz_path: io.PathLike, template: Any) -> Any:
 
 def resolve(path: io.PathLike) -> pathlib.Path:
   """The checkpoint `.npz` a path names: the file itself, or the newest complete
-  checkpoint of a `checkpoints/` folder, a run's `train/` folder or a run folder.
+  checkpoint of a `checkpoints/` folder, a run's `train/` folder or a run folder,
+  or else the `policy.npz` of an exported `policy/` folder (`export.import_policy`).
 
   Raises:
     FileNotFoundError: naming `path` when it holds no checkpoint.
@@ -125,5 +126,8 @@ def resolve(path: io.PathLike) -> pathlib.Path:
     found = latest(folder) if folder.is_dir() else None
     if found is not None:
       return found[1]
+  if (p / "policy.json").is_file() and (p / "policy.npz").is_file():
+    return p / "policy.npz"
   raise FileNotFoundError(f"{path}: no checkpoint (step_*.json + .npz) in it, "
-                          "its checkpoints/ or its train/checkpoints/")
+                          "its checkpoints/ or its train/checkpoints/, and no "
+                          "exported policy (policy.json + policy.npz)")

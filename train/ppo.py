@@ -287,10 +287,15 @@ def _truncate_jsonl(path: pathlib.Path, max_step: int) -> None:
   io.write_text(path, "".join(line + "\n" for line in keep))
 
 
-def initial_params(cfg: cfglib.ConfigDict, template: Any
+def initial_params(cfg: cfglib.ConfigDict, template: Any,
+                   obs_layout: dict[str, Any] | None = None
                    ) -> tuple[Any, dict[str, str]] | tuple[None, None]:
   """`train.init_from`'s parameters shaped like `template` and a provenance
   record `{"path", "sha256"}` of the checkpoint; (None, None) when unset.
+
+  A checkpoint gives all three networks' parameters; an exported `policy/`
+  gives the policy and its normaliser, with a fresh value network
+  (`export.import_policy`, which reads `obs_layout`).
 
   Raises:
     FileNotFoundError / ValueError: naming the checkpoint that is missing or
@@ -299,8 +304,13 @@ def initial_params(cfg: cfglib.ConfigDict, template: Any
   if not cfg.train.init_from:
     return None, None
   npz = checkpoint.resolve(cfg.train.init_from)
+  from second_grasp_jax.train import export
   try:
-    params = checkpoint.load(npz, template)
+    if export.is_export(npz):
+      params = export.import_policy(npz, template, obs_layout)
+      print("the value network starts fresh: an exported policy has none", flush=True)
+    else:
+      params = checkpoint.load(npz, template)
   except ValueError as e:
     raise ValueError(f"train.init_from={cfg.train.init_from!r} ({npz}) does not "
                      f"fit this config's networks: {e}") from None
@@ -419,7 +429,7 @@ def train(env, cfg: cfglib.ConfigDict, out_dir: io.PathLike, *,
     _truncate_jsonl(out_dir / "metrics.jsonl", offset)
   else:
     # Loaded before the folder is set aside, which could move the file away.
-    initial, init_record = initial_params(cfg, template)
+    initial, init_record = initial_params(cfg, template, obs_layout)
     _set_aside(out_dir)
 
   epochs_done = offset // steps_per_epoch

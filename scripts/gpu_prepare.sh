@@ -38,7 +38,8 @@ if [ ! -d .whl ]; then
   mv .whl/mink-* .whl/daqp-* .whl/qpsolvers-* .wc4/
   w=$(ls .whl/warp_lang-*.whl)
   ( cd .whl && md5sum "$(basename "$w")" > ../.wc3/warp.md5 )
-  split -b 50m "$w" /tmp/warp.part.
+  # equal thirds (49.8 MB): the most room beside the tree (14.4 MB) under 64 MiB
+  split -n 3 "$w" /tmp/warp.part.
   mv /tmp/warp.part.aa .wc1/; mv /tmp/warp.part.ab .wc2/; mv /tmp/warp.part.ac .wc3/
   rm "$w"
 fi

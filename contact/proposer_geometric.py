@@ -9,7 +9,9 @@ The mesh is cut into at most `max_parts` candidate parts by four cues:
    strongest wins.
 2. Protrusions: on the main round segment, faces that stand out radially far
    beyond the slice's median radius and form a connected patch (a mug's handle,
-   a kettle's spout, a pan's handle seen along its axis) become their own part.
+   a kettle's spout, a pan's handle seen along its axis) become their own part;
+   so does a piece hanging off a narrow neck that carries a head (a spray
+   bottle's trigger), measured about the body's axis.
 3. Overhangs: on a standing object, downward-facing surface high up and
    centred on its axis is the underside of a lid or cap resting on what is
    below (a box's lid, a jar's lid, a bottle's cap over its neck), which the
@@ -20,7 +22,7 @@ The mesh is cut into at most `max_parts` candidate parts by four cues:
 
 An object much longer than it is wide (a flashlight) is sliced along its length
 only. Parts are named by shape and position (body, handle, head, neck, cap,
-stem, bowl, base, lid, blade, shaft, tip, spout, nozzle, top, bottom). Per-view boxes come from projecting
+stem, bowl, base, lid, blade, shaft, tip, spout, nozzle, trigger, top, bottom). Per-view boxes come from projecting
 each part's faces into the rendered views through `face_index` (which face every
 pixel sees), so a box covers only the visible pixels of that part.
 """
@@ -175,7 +177,8 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
   slices, is not a protrusion of its handle).
 
   Returns:
-    [(face ids, strength)], largest first.
+    [(face ids, strength, on_neck)], largest first; on_neck: most of the patch
+    hangs off a narrow neck above the body (`_neck_radii`; a spray trigger).
   """
   z = points[:, 2]
   n = cfg.slices
@@ -208,8 +211,12 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
   off_axis = (~is_body & (med_r > 0)
               & (np.linalg.norm(centres - body_centre, axis=1) > body_r))
   body_slice = is_body[bin_face]
+  neck_r = _neck_radii(points, normals, bin_pts, is_body, body_centre, body_r)
+  r_axis = np.linalg.norm(centroids[:, :2] - body_centre, axis=1)
+  on_neck = ((neck_r[bin_face] > 0) & ~body_slice
+             & (r_axis > 1.4 * neck_r[bin_face] + 0.05 * body_r))
   out = np.flatnonzero((body_slice & (r_face > 1.15 * med_r[bin_face] + 0.05 * body_r))
-                       | off_axis[bin_face])
+                       | off_axis[bin_face] | on_neck)
   d = np.where(body_slice[:, None], d, centroids[:, :2] - body_centre)
   r_face = np.linalg.norm(d, axis=1)
   total = areas.sum()
@@ -228,12 +235,73 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
       patches.append([c, heading])
   found = []
   for c, _ in patches:
-    if areas[c].sum() < cfg.min_part_fraction * total:
+    neck = float(areas[c][on_neck[c]].sum() / areas[c].sum()) > 0.5
+    # A piece off a neck stands out from a thin ring, so it is clearly a part
+    # even when small: a spray trigger's neck portion is 1.2-2.6 % of the
+    # surface (the rest of it lies beside the head, in the head's slice).
+    if areas[c].sum() < cfg.min_part_fraction * total * (0.5 if neck else 1.0):
       continue
     reach = float(np.max(r_face[c]) / body_r)
-    found.append((c, float(np.log(max(reach, 1.0)) + 0.3)))
+    found.append((c, float(np.log(max(reach, 1.0)) + 0.3), neck))
   found.sort(key=lambda x: -areas[x[0]].sum())
   return found
+
+
+# A slice is a neck when this share of its side samples lies within 20 % of
+# one radius about the body's axis; a spray bottle's neck, a third of its
+# samples on the trigger beside it, scores 0.58-0.74, its flat head 0.26-0.52
+# (above the neck's end, so not reached).
+NECK_ROUND = 0.5
+# The neck ends at the first slice with this share of its samples facing down:
+# the underside of what sits on it (a spray head: 0.42-0.48; necks 0.00-0.08).
+NECK_END_DOWN = 0.2
+
+
+def _neck_radii(points: np.ndarray, normals: np.ndarray, bin_pts: np.ndarray,
+                is_body: np.ndarray, centre: np.ndarray, body_r: float
+                ) -> np.ndarray:
+  """Per slice (n,), the radius of the narrow round neck above the body, or 0.
+
+  The neck is the run of slices right above the body's top slice (after at
+  most two of its shoulder) that are narrow (under 0.6 of the body's radius)
+  and round about the body's axis (`NECK_ROUND`), ending below a slice that
+  faces down (`NECK_END_DOWN`: what the neck carries); all zeros otherwise. A circle fit fails on a neck with a
+  trigger hanging beside it (the trigger holds a third of the samples and
+  drags the circle onto it), so the neck is measured about the body's own
+  axis: its radius is the lower quartile of the samples' distances from it
+  (the neck is most of them and the nearest).
+
+  Args:
+    points: (N, 3) surface samples; normals: (N, 3) theirs; bin_pts: (N,)
+      their slices; is_body: (n,) body slices; centre: (2,) the body's axis;
+      body_r: its radius (m).
+  """
+  n = len(is_body)
+  out = np.zeros(n)
+  if not is_body.any():
+    return out
+  side = np.abs(normals[:, 2]) < 0.7
+  shoulder, carries = 0, False
+  for s in range(int(np.flatnonzero(is_body).max()) + 1, n):
+    sel = bin_pts == s
+    if not sel.any():
+      break
+    if np.mean(normals[sel, 2] < -0.7) >= NECK_END_DOWN:
+      carries = True
+      break
+    r = np.linalg.norm(points[sel & side, :2] - centre, axis=1)
+    neck = float(np.quantile(r, 0.25)) if len(r) >= 12 else 0.0
+    if not 0.15 * body_r < neck < 0.6 * body_r:
+      if out.any() or shoulder == 2:
+        break
+      shoulder += 1
+      continue
+    if np.mean(np.abs(r - neck) < 0.2 * neck) < NECK_ROUND:
+      break
+    out[s] = neck
+  # Only a neck that carries something (a head) counts: the narrow top of a
+  # kettle, which its handle and spout rise past, ends at the object's top.
+  return out if carries else np.zeros(n)
 
 
 def _merge_small_slices(bounds: list[int], strengths: list[float],
@@ -402,7 +470,7 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   normals = np.asarray(mesh.face_normals)[face_ids]
   protrusions = _protrusions(mesh, points, normals, centroids, areas, cfg)
   in_protrusion = np.zeros(len(areas), bool)
-  for c, _ in protrusions:
+  for c, _, _ in protrusions:
     in_protrusion[c] = True
   rest = ~in_protrusion[face_ids]
   if rest.sum() < 0.2 * n_samples:
@@ -501,9 +569,9 @@ def segment_mesh(mesh: trimesh.Trimesh, cfg: config_lib.ConfigDict | None = None
   slice_area = [areas[(face_segment == k) & ~in_protrusion].sum()
                 for k in range(len(parts))]
   main = int(np.argmax(slice_area))
-  for c, strength in protrusions:
+  for c, strength, neck in protrusions:
     face_segment[c] = len(parts)
-    parts.append({"kind": "protrusion", "strength": strength})
+    parts.append({"kind": "protrusion", "strength": strength, "on_neck": neck})
 
   # 3. One part only: split off flat end caps.
   if len(parts) == 1:
@@ -640,7 +708,12 @@ def _name_parts(parts: list[dict], main: int, vertical: bool) -> None:
       for k in slices[main_pos + 1:]:
         if parts[k]["flatness"] < MAX_NOZZLE_FLATNESS:
           parts[k]["name"] = "nozzle"
-  for j, p in enumerate(protrusions):
+  nozzle = any(p.get("name") == "nozzle" for p in parts if p["kind"] == "slice")
+  others = [p for p in protrusions if not (p.get("on_neck") and nozzle)]
+  for p in protrusions:
+    if p.get("on_neck") and nozzle:
+      p["name"] = "trigger"  # hanging off the neck under a spray head
+  for j, p in enumerate(others):
     # Off a long thin main part (a spatula's handle) a protrusion is the
     # tool's working end, not a second handle.
     p["name"] = "blade" if tool_protrusions else ("handle", "spout", "nozzle")[min(j, 2)]

@@ -105,11 +105,26 @@ def _name_match(category: str, seed: int, cfg) -> dict[str, dict[str, float]]:
     # the overhang under them cuts. Box seed 4 guards the band between the
     # overhang and the lid's filled top face, which split the lid in two.
     ("box", 2, ("lid", "body")), ("box", 4, ("lid",)), ("jar", 2, ("lid",)),
-    ("jar", 3, ("lid", "body")), ("bottle", 3, ("cap",))])
+    ("jar", 3, ("lid", "body")), ("bottle", 3, ("cap",)),
+    # A spray trigger hangs off the neck under the head: a circle fit on the
+    # neck's slices followed the trigger, so it was never found (0 of 20).
+    ("spray_bottle", 0, ("trigger", "nozzle", "body")), ("spray_bottle", 4, ("trigger",))])
 def test_part_names_point_at_the_named_part(cfg, category, seed, names):
   got = _name_match(category, seed, cfg)
   for name in names:
     assert got.get(name, {"precision": 0.0})["precision"] > 0.8, (name, got)
+
+
+def test_only_a_neck_under_a_head_has_a_trigger(cfg):
+  # A kettle's narrow top, which its handle and spout rise past, carries
+  # nothing: its pieces there are no trigger, and nothing else has one.
+  for category in categories.CATEGORIES:
+    if category == "spray_bottle":
+      continue
+    for seed in range(2):
+      lm, _ = categories.generate(category, seed)
+      _, parts = proposer_geometric.segment_mesh(lm.to_trimesh(), cfg.geometric)
+      assert "trigger" not in {p["name"] for p in parts}, (category, seed)
 
 
 @pytest.mark.parametrize("category,seed", [

@@ -8,11 +8,19 @@
 #   runs/gpu          the gpu preset's objects, contact maps and pseudo poses,
 #                     trimmed for the transfer (scripts/pack_run.sh)
 #   runs/gpu_cut, runs/gpu_split   the box-split experiment (below)
-# Each step is skipped when its output exists. Takes about 15 minutes on the
-# 2-core box (the pipeline dominates); start it first thing in a session.
+#   runs/gpu_big      runs/gpu_split's stages + the fourteenth session's exported
+#                     policy in init/ (the size experiment, docs/gpu.md)
+# Each step is skipped when its output exists. RUNS picks the run folders
+# (default all; name the folders each needs too: gpu_cut needs gpu,
+# gpu_split_ft and gpu_big need gpu_split), e.g.
+#   RUNS="gpu_split gpu_big" bash scripts/gpu_prepare.sh   # about 15 minutes
+# Each pipeline run takes about 15 minutes on the 2-core box; start it first
+# thing in a session.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
+RUNS=${RUNS:-gpu gpu_cut gpu_split gpu_split_ft gpu_big}
+want() { case " $RUNS " in *" $1 "*) return 0 ;; *) return 1 ;; esac; }
 copy_stages() {  # SRC DST: a run folder's stages without its train/ and eval/
   mkdir -p "$2"
   for f in "$1"/*; do
@@ -43,7 +51,7 @@ if [ ! -d .whl ]; then
   mv /tmp/warp.part.aa .wc1/; mv /tmp/warp.part.ab .wc2/; mv /tmp/warp.part.ac .wc3/
   rm "$w"
 fi
-if [ ! -d runs/gpu ]; then
+if want gpu && [ ! -d runs/gpu ]; then
   .venv/bin/second-grasp pipeline --config gpu --run-dir runs/gpu_full \
     --set objects.workers=2 --until ik
   bash scripts/pack_run.sh runs/gpu_full runs/gpu
@@ -56,14 +64,14 @@ fi
 # A folder made by an older proposer fails the pipeline's stage checks once a
 # contact setting was added (geometric.min_top_height, eleventh session): move
 # it aside (the CPU box keeps its old ones in runs/old/) and rerun this script.
-if [ ! -d runs/gpu_cut ]; then
+if want gpu_cut && [ ! -d runs/gpu_cut ]; then
   copy_stages runs/gpu runs/gpu_cut
   mkdir -p runs/gpu_cut/train
   cp -r docs/results/gpu-2026-12-16c/policy runs/gpu_cut/train/
   cp docs/results/gpu-2026-12-16c/train_config.json runs/gpu_cut/train/config.json
   $PY scripts/split_proxies.py runs/gpu_cut --categories kettle
 fi
-if [ ! -d runs/gpu_split ]; then
+if want gpu_split && [ ! -d runs/gpu_split ]; then
   mkdir -p runs/gpu_split_full/objects
   # CoACD results do not depend on the split: reuse them
   [ -d runs/gpu_full/objects/.cache ] && [ ! -d runs/gpu_split_full/objects/.cache ] \
@@ -76,9 +84,20 @@ fi
 # (no train/) and the 24.5-minute run's full checkpoint (policy, value,
 # normaliser; 4.8 MB), which lives only in runs/gpu_pr on this box.
 ckpt=$(ls runs/gpu_pr/train/checkpoints/step_*.json 2>/dev/null | tail -1 || true)
-if [ ! -d runs/gpu_split_ft ] && [ -n "$ckpt" ]; then
+if want gpu_split_ft && [ ! -d runs/gpu_split_ft ] && [ -n "$ckpt" ]; then
   copy_stages runs/gpu_split runs/gpu_split_ft
   mkdir -p runs/gpu_split_ft/init
   cp "$ckpt" "${ckpt%.json}.npz" runs/gpu_split_ft/init/
 fi
-du -sh .whl .wc0 .wc1 .wc2 .wc3 .wc4 runs/gpu runs/gpu_cut runs/gpu_split runs/gpu_split_ft 2>/dev/null
+# The size experiment (seventeenth session): the split stages, started from
+# the fourteenth session's exported policy (train.init_from on a policy/
+# folder gives a fresh value network; its full checkpoint did not outlive the
+# box). The train call's --set options are in docs/gpu.md.
+if want gpu_big && [ ! -d runs/gpu_big ] && [ -d runs/gpu_split ]; then
+  copy_stages runs/gpu_split runs/gpu_big
+  mkdir -p runs/gpu_big/init
+  cp docs/results/gpu-2026-12-17/policy/policy.json \
+    docs/results/gpu-2026-12-17/policy/policy.npz runs/gpu_big/init/
+fi
+du -sh .whl .wc0 .wc1 .wc2 .wc3 .wc4 runs/gpu runs/gpu_cut runs/gpu_split runs/gpu_split_ft \
+  runs/gpu_big 2>/dev/null || true  # some are not made

@@ -237,8 +237,8 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
   for c, _ in patches:
     neck = float(areas[c][on_neck[c]].sum() / areas[c].sum()) > 0.5
     # A piece off a neck stands out from a thin ring, so it is clearly a part
-    # even when small: a spray trigger's neck portion is 1.2-2.6 % of the
-    # surface (the rest of it lies beside the head, in the head's slice).
+    # even when small: the triggers found on the gpu preset's spray bottles
+    # are 1.48-2.48 % of the surface (the rest lies beside the head, in its slice).
     if areas[c].sum() < cfg.min_part_fraction * total * (0.5 if neck else 1.0):
       continue
     reach = float(np.max(r_face[c]) / body_r)
@@ -248,12 +248,12 @@ def _protrusions(mesh, points, normals, centroids, areas, cfg):
 
 
 # A slice is a neck when this share of its side samples lies within 20 % of
-# one radius about the body's axis; a spray bottle's neck, a third of its
-# samples on the trigger beside it, scores 0.58-0.74, its flat head 0.26-0.52
-# (above the neck's end, so not reached).
+# one radius about the body's axis; the neck slices of the gpu preset's spray
+# bottles, with the trigger beside them, score 0.56-1.00.
 NECK_ROUND = 0.5
 # The neck ends at the first slice with this share of its samples facing down:
-# the underside of what sits on it (a spray head: 0.42-0.48; necks 0.00-0.08).
+# the underside of what sits on it (on those spray bottles the slice ending the
+# neck scores 0.42-0.66, the neck slices 0.00-0.10).
 NECK_END_DOWN = 0.2
 
 

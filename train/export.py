@@ -21,6 +21,12 @@ from second_grasp_jax import io
 FORMAT = "second-grasp-policy/1"
 
 
+def _layer_names(layers: dict[str, Any]) -> list[str]:
+  """The MLP's dense layers (`hidden_0`, `hidden_1`, ...) in order: layer i is
+  `kernel_{i}` / `bias_{i}` of an export."""
+  return sorted(layers, key=lambda n: int(n.split("_")[-1]))
+
+
 def export_policy(out_dir: io.PathLike, params: Any, cfg, obs_shapes,
                   action_size: int, obs_layout: dict[str, Any] | None = None,
                   extra: dict[str, Any] | None = None) -> pathlib.Path:
@@ -45,7 +51,7 @@ def export_policy(out_dir: io.PathLike, params: Any, cfg, obs_shapes,
   else:
     mean, std = np.zeros(dim, np.float32), np.ones(dim, np.float32)
   layers = policy_params["params"]
-  names = sorted(layers, key=lambda n: int(n.split("_")[-1]))
+  names = _layer_names(layers)
   arrays = {"obs_mean": mean, "obs_std": std}
   for i, name in enumerate(names):
     arrays[f"kernel_{i}"] = np.asarray(layers[name]["kernel"], np.float32)
@@ -109,7 +115,7 @@ def import_policy(npz_path: io.PathLike, template: Any,
   arrays = io.read_npz(npz_path)
   normalizer, policy_t, value_t = template
   layers = policy_t["params"]
-  names = sorted(layers, key=lambda n: int(n.split("_")[-1]))
+  names = _layer_names(layers)
   n_export = sum(k.startswith("kernel_") for k in arrays)
   if n_export != len(names):
     raise ValueError(f"{npz_path}: {n_export} layers, the network has {len(names)}")

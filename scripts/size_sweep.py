@@ -43,15 +43,20 @@ def parse_condition(text: str) -> tuple[float, float]:
 
 def object_sizes(run: pathlib.Path, category: str, split: str
                  ) -> list[tuple[float, float]]:
-  """(half diagonal m, mass kg) of RUN's objects of `category` in `split`, as made."""
+  """(half diagonal m, mass kg) of RUN's objects of `category` in `split`, as
+  made. An object whose record or collision file cannot be read is left out
+  with a warning naming it (the sizes are only the table's context)."""
   from second_grasp_jax.envs import object_bank
   out = []
   for rec_path in sorted(glob.glob(str(run / "objects" / "*" / "record.json"))):
-    rec = json.load(open(rec_path))
-    if rec.get("category") != category or rec.get("split") != split:
-      continue
-    collision = dict(np.load(pathlib.Path(rec_path).parent / "collision.npz"))
-    out.append((object_bank.half_diagonal(collision), float(rec["mass"])))
+    try:
+      rec = json.load(open(rec_path))
+      if rec.get("category") != category or rec.get("split") != split:
+        continue
+      collision = dict(np.load(pathlib.Path(rec_path).parent / "collision.npz"))
+      out.append((object_bank.half_diagonal(collision), float(rec["mass"])))
+    except (OSError, KeyError, ValueError, TypeError) as e:
+      print(f"warning: size_sweep: sizes leave out {rec_path}: {e}", file=sys.stderr)
   return out
 
 

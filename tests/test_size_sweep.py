@@ -38,3 +38,22 @@ def test_table_row_reads_an_eval_split():
   assert line == ("| 0.15:2 | 0.15-0.15 | 0.844-0.844 | 8 | 50.0 [20.0, 80.0] | "
                   "37.5 | 25.0 | 75.0 / - / 25.0 |")
   assert rec["gsr_by_part"] == {"body": 0.75, "handle": None, "lid": 0.25}
+
+
+def test_object_sizes_leaves_out_an_unreadable_object(tmp_path, capsys):
+  def write(name, record, collision=None):
+    d = tmp_path / "objects" / name
+    d.mkdir(parents=True)
+    (d / "record.json").write_text(record)
+    if collision is not None:
+      np.savez(d / "collision.npz", **collision)
+  verts = np.array([[[0.0, 0.0, 0.0], [0.3, 0.4, 0.0], [9.0, 9.0, 9.0]]])
+  write("kettle_0000", '{"category": "kettle", "split": "test_unseen", "mass": 1.5}',
+        {"piece_verts": verts, "piece_nverts": np.array([2])})
+  write("kettle_0001", '{"category": "kettle", "split": "test_unseen", "mass": 1.0}')
+  write("kettle_0002", "{not json")
+  write("mug_0000", '{"category": "mug", "split": "test_unseen", "mass": 0.1}')
+  sizes = size_sweep.object_sizes(tmp_path, "kettle", "test_unseen")
+  np.testing.assert_allclose(sizes, [(0.25, 1.5)])  # padding vertex unused
+  err = capsys.readouterr().err
+  assert "kettle_0001" in err and "kettle_0002" in err and "mug_0000" not in err

@@ -23,13 +23,13 @@ Usage (the eighteenth session's kettle table, docs/benchmarks/train.md):
 import argparse
 import glob
 import json
-import os
 import pathlib
-import shutil
 import subprocess
 import sys
 
 import numpy as np
+
+from second_grasp_jax import io
 
 
 def parse_condition(text: str) -> tuple[float, float]:
@@ -86,14 +86,10 @@ def run_condition(a, tag: str, max_extent: float, mass_scale: float) -> str:
   rc = subprocess.call(cmd)
   if rc:
     return f"{tag}: eval exited {rc}"
-  src = max(pathlib.Path(a.run).glob("eval_policy-*"), key=os.path.getmtime)
-  tmp = dest.with_name(dest.name + ".tmp")
-  shutil.rmtree(tmp, ignore_errors=True)
-  tmp.mkdir(parents=True)
-  for name in ("eval.md", "eval.json"):
-    shutil.copy(src / name, tmp / name)
-  shutil.rmtree(dest, ignore_errors=True)
-  tmp.rename(dest)
+  from second_grasp_jax.train import evaluate_cli
+  src = pathlib.Path(a.run) / f"eval_policy-{evaluate_cli.policy_tag(a.policy)}"
+  for name in ("eval.md", "eval.json"):  # eval.json last: it marks the condition done
+    io.write_bytes(dest / name, (src / name).read_bytes())
   return ""
 
 
@@ -109,11 +105,11 @@ def table_row(tag, split_stats, sizes, max_extent, mass_scale, parts):
              gsr_by_part={p: by_part.get(p) for p in parts},
              half_diagonal_m=[float(np.min(hd)), float(np.max(hd))] if len(hd) else None,
              mass_kg=[float(np.min(mass)), float(np.max(mass))] if len(mass) else None)
-  rng = lambda v, k: f"{v[0] * k:.3g}-{v[1] * k:.3g}" if v else "-"
+  rng = lambda v: f"{v[0]:.3g}-{v[1]:.3g}" if v else "-"
   part_txt = " / ".join("-" if by_part.get(p) is None else f"{100 * by_part[p]:.1f}"
                         for p in parts)
   label = f"{max_extent:g}" + (f":{mass_scale:g}" if mass_scale != 1 else "")
-  line = (f"| {label} | {rng(rec['half_diagonal_m'], 1)} | {rng(rec['mass_kg'], 1)} | "
+  line = (f"| {label} | {rng(rec['half_diagonal_m'])} | {rng(rec['mass_kg'])} | "
           f"{overall['episodes']} | {100 * gsr:.1f} [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}] | "
           f"{100 * rec['not_lifted']:.1f} | {100 * rec['isr']:.1f} | {part_txt} |")
   return line, rec
@@ -167,19 +163,14 @@ def main():
     lines.append(line)
     records.append(rec)
   out = pathlib.Path(a.out)
-  out.mkdir(parents=True, exist_ok=True)
   header = (f"Policy `{a.policy}` on `{a.run}`, split {a.split}"
             + (f", categories {', '.join(a.category)}" if a.category else "")
             + f"; seeds {a.seeds}, {a.episodes} episodes per row. Condition 0: "
             "objects as made.\n\n")
-  for name, text in (("size_sweep.md", header + "\n".join(lines) + "\n"),
-                     ("size_sweep.json", json.dumps(
-                         {"policy": a.policy, "run": a.run, "split": a.split,
-                          "categories": a.category, "rows": records,
-                          "errors": errors}, indent=1))):
-    tmp = out / (name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(out / name)
+  io.write_text(out / "size_sweep.md", header + "\n".join(lines) + "\n")
+  io.write_json(out / "size_sweep.json", {"policy": a.policy, "run": a.run,
+                                          "split": a.split, "categories": a.category,
+                                          "rows": records, "errors": errors})
   print("\n".join(lines))
   for err in errors:
     print("error:", err, file=sys.stderr)

@@ -27,8 +27,9 @@ def cpu_impl_overrides(cfg, backend: str) -> tuple[str, ...]:
                for o in over)
 
 
-def _policy_tag(policy_dir: pathlib.Path) -> str:
-  return io.file_sha256(policy_dir / "policy.npz")[:8]
+def policy_tag(policy_dir: pathlib.Path) -> str:
+  """The <sha8> of `<run_dir>/eval_policy-<sha8>/`: policy.npz's sha256, cut."""
+  return io.file_sha256(pathlib.Path(policy_dir) / "policy.npz")[:8]
 
 
 def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = None,
@@ -70,7 +71,7 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
     cfg = ucfg
   out_dir = dirs["eval"]
   if policy is not None:  # beside the folder's own eval/, never over it
-    out_dir = out_dir.with_name(f"eval_policy-{_policy_tag(policy_dir)}")
+    out_dir = out_dir.with_name(f"eval_policy-{policy_tag(policy_dir)}")
   names = envio.index_names(dirs)
   report = evaluate.evaluate(policy_dir, envio.eval_env(cfg, dirs), cfg, out_dir,
                              categories=names["categories"], intents=names["intents"],

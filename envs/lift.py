@@ -139,6 +139,9 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
           # ours, off as in the paper: the goal bonus again, weighted by
           # exp(-SAD / intent_scale) (rewards.intent_reward)
           intent=0.0, intent_scale=0.02,
+          # ours, off: lift, goal and bonus times 1 - g + g exp(-SAD /
+          # intent_scale), g in [0, 1] (rewards.intent_gate)
+          intent_gate=0.0,
       ),
       # Domain randomisation, drawn per world at reset (a world keeps it across
       # auto-resets, as it keeps its object): the object's mass (and inertia)
@@ -223,6 +226,8 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
     bad("reward.kappa_floor", "must be in [0, 1]")
   if not cfg.reward.intent_scale > 0:
     bad("reward.intent_scale", "must be > 0 (m)")
+  if not 0.0 <= cfg.reward.intent_gate <= 1.0:
+    bad("reward.intent_gate", "must be a share in [0, 1]")
   if len(cfg.hand_init.wrist_rot) != 3:
     bad("hand_init.wrist_rot", "needs 3 angles")
   if not cfg.hand_init.object_clearance >= 0:
@@ -827,11 +832,13 @@ class LiftEnv:
                               action[2], rc.lift_height, rc.high_height,
                               success_radius=self._config.success.radius)
     sad = rewards.success_affordance_distance(q["region_dist"], touching)
+    held_pay = rewards.intent_gate(sad, rc.intent_gate, rc.intent_scale)
     terms = {
         "pose": rewards.pose_reward(track, kappa, rc.beta),
         "contact": rewards.contact_reward(track, b, rc.beta_c),
-        "approach": task["approach"], "lift": task["lift"],
-        "goal": task["goal"], "bonus": task["bonus"],
+        "approach": task["approach"], "lift": held_pay * task["lift"],
+        "goal": held_pay * task["goal"], "bonus": held_pay * task["bonus"],
+        # the ungated bonus: this term is already weighted by the SAD
         "intent": rewards.intent_reward(task["bonus"], sad, rc.intent_scale),
     }
     extras = {"track": track, "dw": dw, "dphi": dphi, "dtheta": dtheta, "b": b,

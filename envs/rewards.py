@@ -5,9 +5,10 @@ Paper appendix ("Reward Terms"):
   r_pose    = beta * kappa_t * r_track          (beta = 0.55)
   r_contact = beta_c * b_t * r_track            (beta_c = 0.25)
   r_task    = approach + lift + goal + bonus    (UniDexGrasp / ResDex)
-and one term of ours, off by default (weight 0): r_intent = bonus * exp(-SAD /
-s), the goal bonus again, scaled by how close the touching fingertips are to
-the intended region (see intent_reward).
+and two of ours, off by default: r_intent = bonus * exp(-SAD / s), the goal
+bonus again, scaled by how close the touching fingertips are to the intended
+region (see intent_reward), and a gate on lift, goal and bonus that pays them
+less the farther the grasp is from that region (see intent_gate).
 with lw, lphi, ltheta = 7.0, 2.0, 0.12 and kappa_t decaying over the first 80
 steps to 0.15. Every function here works on one world (vmap for a batch) and
 takes plain arrays, so tests compare each with a float64 NumPy reference.
@@ -220,6 +221,24 @@ def intent_reward(bonus, sad, scale=0.02):
     scale: metres; 0.02 gives 0.6 at SAD = 1 cm and 0.14 at ISR's 4 cm.
   """
   return bonus * jnp.exp(-sad / scale)
+
+
+def intent_gate(sad, strength, scale=0.02):
+  """Factor on the holding terms (lift, goal, bonus): 1 - s + s exp(-SAD / scale).
+
+  Not in the paper. intent_reward adds pay for holding the requested part;
+  this takes pay away from holding any other part. strength s = 0 leaves the
+  task terms as the paper has them; s = 1 pays a lift by a part 4 cm from the
+  requested one (ISR's threshold) 14 % of a lift by the part itself (scale
+  2 cm), so a policy that lifts a mug by its body when asked for the handle
+  keeps the approach term and little else.
+
+  Args:
+    sad: () success affordance distance this step (m).
+    strength: share in [0, 1].
+    scale: metres (the env passes reward.intent_scale).
+  """
+  return 1.0 - strength + strength * jnp.exp(-sad / scale)
 
 
 # ----------------------------------------------------------------------------

@@ -5,6 +5,7 @@ One small env is built and its wrapped reset/step jitted once per module (MJX
 compile dominates); every MJX test reuses them.
 """
 
+import copy
 import json
 import os
 import sys
@@ -15,6 +16,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from second_grasp_jax import config as cfglib
 from second_grasp_jax import envs
 from second_grasp_jax.envs import lift, object_bank, rewards, scene
 
@@ -195,6 +197,9 @@ def _np_reference(env, before, action, after, w):
   sad = region[touching].mean() if touching.any() else region.mean()
   task["intent"] = (cfg.reward.intent * task["bonus"]
                     * np.exp(-sad / cfg.reward.intent_scale))
+  g = cfg.reward.intent_gate
+  for term in ("lift", "goal", "bonus"):
+    task[term] *= 1 - g + g * np.exp(-sad / cfg.reward.intent_scale)
   return {"pose": 0.55 * kappa * track, "contact": 0.25 * b * track, **task}, track
 
 
@@ -643,9 +648,20 @@ def test_intent_term_is_the_bonus_weighted_by_the_steps_sad(env, first):
   terms, extras = env._reward_terms(q, info, jnp.zeros(env.action_size))  # pylint: disable=protected-access
   assert float(terms["bonus"]) == 1.0
   sad = region[touching].mean()
+  weight = np.exp(-sad / env.config.reward.intent_scale)
   np.testing.assert_allclose(extras["sad"], sad, rtol=1e-6)
-  np.testing.assert_allclose(terms["intent"],
-                             np.exp(-sad / env.config.reward.intent_scale), rtol=1e-5)
+  np.testing.assert_allclose(terms["intent"], weight, rtol=1e-5)
+  # reward.intent_gate = g scales the holding terms by 1 - g + g weight and
+  # leaves the rest (the intent term included) as they were
+  for g in (0.5, 1.0):
+    gated = copy.copy(env)
+    gated._config = cfglib.apply_overrides(env.config, {"reward.intent_gate": g})  # pylint: disable=protected-access
+    gated_terms, _ = gated._reward_terms(q, info, jnp.zeros(env.action_size))  # pylint: disable=protected-access
+    for term, value in terms.items():
+      factor = 1 - g + g * weight if term in ("lift", "goal", "bonus") else 1.0
+      np.testing.assert_allclose(gated_terms[term], factor * float(value),
+                                 rtol=1e-5, atol=1e-7, err_msg=f"{term} g={g}")
+  assert float(terms["lift"]) > 0 and float(terms["goal"]) > 0  # the test bites
 
 
 def test_half_diagonal_spans_the_pieces_vertices_not_the_padding():

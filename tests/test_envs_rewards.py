@@ -149,6 +149,18 @@ def test_intent_reward_is_the_bonus_weighted_by_sad():
   assert f(1.0, 0.01) > f(1.0, 0.04) > 0.0 == f(0.0, 0.0)
 
 
+def test_intent_gate_is_one_at_zero_strength_and_the_sad_weight_at_one():
+  f = jax.jit(rewards.intent_gate)
+  for sad, strength, scale in [(0.0, 1.0, 0.02), (0.04, 1.0, 0.02),
+                               (0.04, 0.5, 0.02), (0.3, 0.25, 0.05), (0.1, 0.0, 0.02)]:
+    np.testing.assert_allclose(f(jnp.float32(sad), jnp.float32(strength), scale),
+                               1 - strength + strength * np.exp(-sad / scale),
+                               rtol=1e-6, atol=1e-9)
+  assert float(f(0.04, 0.0)) == 1.0          # off: the paper's task terms
+  assert float(f(0.0, 1.0)) == 1.0           # on the requested part: all of it
+  assert 0.13 < float(f(0.04, 1.0)) < 0.14   # ISR's 4 cm away: 14 %
+
+
 def _run_success(dists, required=20):
   hold = succ = latch = jnp.zeros(())
   out = []

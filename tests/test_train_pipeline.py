@@ -313,7 +313,8 @@ def test_gpu_env_overrides_are_env_keys_and_eval_switches_randomisation_off(
   task_only = envio.env_overrides(config.load(
       "gpu", ["guidance.pose_reward=False", "guidance.contact_reward=False"]), dirs)
   assert task_only["randomize.pseudo_pose_reset"] == 0.0
-  assert task_only["reward.intent"] == task_only["reward.contact"] == 0.0
+  assert (task_only["reward.intent"] == task_only["reward.contact"]
+          == task_only["reward.intent_gate"] == 0.0)
   assert task_only["reward.pose"] == 0.0
   pose_only = envio.env_overrides(config.load(
       "gpu", ["guidance.contact_reward=False"]), dirs)

@@ -46,7 +46,8 @@ def env_overrides(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]
   if not cfg.guidance.pose_reward:
     over.update({"reward.pose": 0.0, "randomize.pseudo_pose_reset": 0.0})
   if not cfg.guidance.contact_reward:
-    over.update({"reward.contact": 0.0, "reward.intent": 0.0})
+    over.update({"reward.contact": 0.0, "reward.intent": 0.0,
+                 "reward.intent_gate": 0.0})
   return over
 
 

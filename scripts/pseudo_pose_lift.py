@@ -1,0 +1,287 @@
+"""Can the hand lift an object from its pseudo pose? An open-loop check in MuJoCo C.
+
+For each selected bank row of a run, with no policy:
+  1. the env's pseudo-pose start (`randomize.pseudo_pose_reset=1`: the wrist at
+     the pose's orientation and xy, open fingers, raised to clear the object;
+     object yaw 0, no xy noise), held while the object settles on the table;
+  2. descend: the wrist servo targets ramp to the pseudo pose's wrist on the
+     settled object (its yaw included);
+  3. close: the finger servo targets ramp to the pose's joints, `--squeeze`
+     further on from the open hand (actuator lengths at those joints, so the
+     Shadow Hand's coupled distal joints are driven through their tendons);
+  4. lift: the wrist z target rises by `--rise` metres, then holds.
+It reports per (category, part) how often the object rose by at least
+`--lifted` metres, and how far the touching fingertips ended from the
+requested part (SAD: fingertips whose bodies touch the object; 4 cm is ISR's
+threshold). The pseudo poses ignore collisions (ik/README.md), so this is a
+lower bound on what a grasp near them can do, not on what the hand can do;
+a high rate says the requested part is liftable by this hand at this size.
+
+Usage: .venv/bin/python scripts/pseudo_pose_lift.py RUN_DIR OUT_DIR
+          [--categories kettle mug] [--parts handle] [--max-extent 0.15]
+          [--per-group 6] [--squeeze 0.6] [--rise 0.15]
+Writes OUT_DIR/pseudo_pose_lift.{json,md} (atomically); rows are resumed from
+OUT_DIR/rows.jsonl, so an interrupted run continues where it stopped.
+"""
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import pathlib
+import sys
+import time
+
+import jax
+import mujoco
+import numpy as np
+
+from second_grasp_jax import envs, io
+from second_grasp_jax.envs import lift
+
+
+def parse_args(argv=None):
+  p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+  p.add_argument("run_dir", type=pathlib.Path)
+  p.add_argument("out_dir", type=pathlib.Path)
+  p.add_argument("--hand", default="shadow")
+  p.add_argument("--pseudo-pose-dir", type=pathlib.Path, default=None,
+                 help="pseudo_poses.npz folder (default RUN_DIR/ik/HAND): "
+                      "compares IK settings on the same contact maps")
+  p.add_argument("--categories", nargs="*", default=[])
+  p.add_argument("--parts", nargs="*", default=[])
+  p.add_argument("--max-extent", type=float, default=0.0,
+                 help="m: objects larger than this half diagonal scaled down (0: as made)")
+  p.add_argument("--per-group", type=int, default=6,
+                 help="rows per (category, part), first in bank order")
+  p.add_argument("--squeeze", type=float, default=0.6,
+                 help="finger targets this share past the pose, away from the open hand")
+  p.add_argument("--rise", type=float, default=0.15, help="m the wrist target rises")
+  p.add_argument("--lifted", type=float, default=0.05,
+                 help="m the object must rise to count as lifted")
+  p.add_argument("--settle", type=float, default=0.5,
+                 help="s the object falls and settles before the hand moves")
+  p.add_argument("--seconds", type=float, nargs=3, default=(0.8, 0.6, 1.2),
+                 metavar=("DESCEND", "CLOSE", "LIFT"))
+  a = p.parse_args(argv)
+  if not a.run_dir.is_dir():
+    p.error(f"run folder {a.run_dir} does not exist")
+  if not 0 <= a.squeeze <= 1:
+    p.error(f"--squeeze {a.squeeze}: must be in [0, 1]")
+  return a
+
+
+def load_env(a) -> lift.LiftEnv:
+  run, hand = a.run_dir, a.hand
+  return envs.load(f"{hand.capitalize()}Lift", config_overrides={
+      "data.objects_dir": str(run / "objects"), "data.contact_dir": str(run / "contact"),
+      "data.pseudo_pose_dir": str(a.pseudo_pose_dir or run / "ik" / hand),
+      "data.max_extent": a.max_extent,
+      "randomize.pseudo_pose_reset": 1.0, "spawn_xy_noise": 0.0, "spawn_yaw_noise": 0.0})
+
+
+def select_rows(row_names: list[str], parts: list[str], categories: list[str],
+                wanted_parts: list[str], per_group: int) -> list[int]:
+  """Bank rows of the wanted categories and parts, at most per_group each."""
+  taken = collections.Counter()
+  rows = []
+  for r, (name, part) in enumerate(zip(row_names, parts)):
+    cat = name.split("#")[0].rsplit("_", 1)[0]
+    if (categories and cat not in categories) or (wanted_parts and part not in wanted_parts):
+      continue
+    if taken[(cat, part)] < per_group:
+      taken[(cat, part)] += 1
+      rows.append(r)
+  return rows
+
+
+def actuator_lengths(m: mujoco.MjModel, qpos: np.ndarray) -> np.ndarray:
+  """(nu,) actuator lengths at `qpos`: a position servo's target that holds it."""
+  d = mujoco.MjData(m)
+  d.qpos[:] = qpos
+  mujoco.mj_kinematics(m, d)
+  mujoco.mj_comPos(m, d)
+  mujoco.mj_tendon(m, d)
+  mujoco.mj_transmission(m, d)
+  return d.actuator_length.copy()
+
+
+def touching_tips(m: mujoco.MjModel, d: mujoco.MjData, tip_bodies: np.ndarray,
+                  object_body: int) -> np.ndarray:
+  """(F,) bool: the fingertip's body is in contact with the object this step."""
+  touch = np.zeros(len(tip_bodies), bool)
+  for c in d.contact[:d.ncon]:
+    b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+    for f, tb in enumerate(tip_bodies):
+      if {b1, b2} == {tb, object_body}:
+        touch[f] = True
+  return touch
+
+
+def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
+  """One open-loop grasp of bank row `row` from reset state `state` (one world)."""
+  idx = env.index
+  m = env.mj_model_for_row(row)
+  d = mujoco.MjData(m)
+  d.qpos[:] = np.asarray(state.data.qpos, np.float64)
+  d.ctrl[:] = np.asarray(state.data.ctrl, np.float64)
+  mujoco.mj_forward(m, d)
+  h = np.asarray(env.bank.pseudo_h[row], np.float64)
+  obj_q = int(m.jnt_qposadr[m.body_jntadr[idx.object_body]])
+  # the object spawns above the table: let it settle under the raised hand
+  for _ in range(max(1, int(round(a.settle / m.opt.timestep)))):
+    mujoco.mj_step(m, d)
+  obj0 = d.qpos[obj_q:obj_q + 3].copy()
+  qw, qx, qy, qz = d.qpos[obj_q + 3:obj_q + 7]
+  yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+  wrist, _ = env._yawed_wrist(h[:6].astype(np.float32), np.float32(yaw))  # pylint: disable=protected-access
+  wrist_goal = np.asarray(wrist, np.float64) + np.r_[obj0, 0.0, 0.0, 0.0]
+  wrist_start = d.ctrl[idx.wrist_ctrl].copy()
+  pose = d.qpos.copy()
+  pose[idx.finger_qpos] = h[6:]
+  closed = actuator_lengths(m, pose)[idx.finger_ctrl]
+  open_ = d.ctrl[idx.finger_ctrl].copy()
+  lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
+  fl, fh = lo[idx.finger_ctrl], hi[idx.finger_ctrl]
+  squeezed = np.clip(closed + a.squeeze * (closed - open_), fl, fh)
+  dt = m.opt.timestep
+  n_desc, n_close, n_lift = (max(1, int(round(s / dt))) for s in a.seconds)
+  z_ctrl = idx.wrist_ctrl[2]
+
+  def run(n, update):
+    for i in range(n):
+      update((i + 1) / n)
+      mujoco.mj_step(m, d)
+      if not np.all(np.isfinite(d.qpos)):
+        return False
+    return True
+
+  def descend(u):
+    d.ctrl[idx.wrist_ctrl] = np.clip(wrist_start + u * (wrist_goal - wrist_start),
+                                     lo[idx.wrist_ctrl], hi[idx.wrist_ctrl])
+
+  def close(u):
+    d.ctrl[idx.finger_ctrl] = open_ + u * (squeezed - open_)
+
+  def rise(u):
+    d.ctrl[z_ctrl] = min(hi[z_ctrl], wrist_goal[2] + u * a.rise)
+
+  pts = np.asarray(env.bank.contact_points[row], np.float64)
+  valid = np.asarray(env.bank.contact_valid[row]) > 0
+
+  def touch_and_sad():
+    # SAD as the env defines it (rewards.success_affordance_distance), touching
+    # taken from C's contacts: mean over touching fingertips, else over all
+    tips = d.site_xpos[idx.fingertip_sites]
+    rot = d.xmat[idx.object_body].reshape(3, 3)
+    tips_obj = (tips - d.xpos[idx.object_body]) @ rot
+    region = np.linalg.norm(tips_obj[:, None] - pts[None][:, valid], axis=-1).min(1)
+    touch = touching_tips(m, d, m.site_bodyid[idx.fingertip_sites], idx.object_body)
+    return int(touch.sum()), 100 * float(region[touch].mean() if touch.any()
+                                         else region.mean())
+
+  ok = run(n_desc, descend) and run(n_close, close)
+  if not ok:
+    return {"row": row, "finite": False, "lifted": False, "rise_m": None, "sad_cm": None}
+  touching_closed, sad_closed = touch_and_sad()
+  if not run(n_lift, rise):
+    return {"row": row, "finite": False, "lifted": False, "rise_m": None, "sad_cm": None}
+  z_end = float(d.qpos[obj_q + 2])
+  touching, sad = touch_and_sad()
+  return {"row": row, "finite": True, "rise_m": z_end - float(obj0[2]),
+          "lifted": bool(z_end - float(obj0[2]) >= a.lifted),
+          "touching_closed": touching_closed, "sad_closed_cm": sad_closed,
+          "touching": touching, "sad_cm": sad}
+
+
+def summarise(results: list[dict], names: list[str], parts: list[str]) -> dict:
+  groups = collections.defaultdict(list)
+  for r in results:
+    cat = names[r["row"]].split("#")[0].rsplit("_", 1)[0]
+    groups[f"{cat}:{parts[r['row']]}"].append(r)
+  table = {}
+  for key in sorted(groups):
+    g = groups[key]
+    lifted = [r for r in g if r["lifted"]]
+    table[key] = {
+        "rows": len(g), "lifted": len(lifted),
+        "lifted_pct": 100.0 * len(lifted) / len(g),
+        "lifted_on_part_pct": 100.0 * sum(r["sad_cm"] < 4.0 for r in lifted) / len(g),
+        "median_sad_cm_lifted": (float(np.median([r["sad_cm"] for r in lifted]))
+                                 if lifted else None),
+        # closed on the object: at least two fingertips touch it before the lift
+        "closed_on_object_pct": 100.0 * sum(r.get("touching_closed", 0) >= 2
+                                            for r in g) / len(g),
+        "nonfinite": sum(not r["finite"] for r in g)}
+  return table
+
+
+def markdown(table: dict, a) -> str:
+  poses = a.pseudo_pose_dir or a.run_dir / "ik" / a.hand
+  lines = [f"# Open-loop lifts from the pseudo poses ({poses}, MuJoCo C)", "",
+           f"max_extent {a.max_extent or 'as made'}, squeeze {a.squeeze}, "
+           f"rise {a.rise} m, lifted = rose >= {a.lifted} m; phases "
+           f"{a.seconds[0]}/{a.seconds[1]}/{a.seconds[2]} s.", "",
+           "| category:part | rows | >= 2 fingertips on it, closed % | lifted % "
+           "| lifted with SAD < 4 cm % | median SAD of lifts (cm) |",
+           "|---|---|---|---|---|---|"]
+  for key, t in table.items():
+    sad = "-" if t["median_sad_cm_lifted"] is None else f"{t['median_sad_cm_lifted']:.1f}"
+    lines.append(f"| {key} | {t['rows']} | {t['closed_on_object_pct']:.0f} | "
+                 f"{t['lifted_pct']:.0f} | {t['lifted_on_part_pct']:.0f} | {sad} |")
+  return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+  a = parse_args(argv)
+  a.out_dir.mkdir(parents=True, exist_ok=True)
+  env = load_env(a)
+  names = list(env.row_names)
+  maps = json.loads((a.run_dir / "contact" / "manifest.json").read_text())["rows"]
+  by_key = {f"{r['object_id']}#{r['intent_index']}": r["part"] for r in maps}
+  parts = [by_key.get(n.split("@")[0], "?") for n in names]
+  rows = select_rows(names, parts, a.categories, a.parts, a.per_group)
+  if not rows:
+    print(f"pseudo_pose_lift: no rows of categories {a.categories or 'all'} and "
+          f"parts {a.parts or 'all'} in {a.run_dir}", file=sys.stderr)
+    return 2
+  done_file = a.out_dir / "rows.jsonl"
+  done = {}
+  if done_file.exists():
+    for line in done_file.read_text().splitlines():
+      r = json.loads(line)
+      done[r["row"]] = r
+  reset = jax.jit(env.reset_with_object)
+  key = jax.random.PRNGKey(0)
+  t0 = time.time()
+  with done_file.open("a") as log:
+    for i, row in enumerate(rows):
+      if row in done:
+        continue
+      state = reset(key, row)
+      try:
+        res = scripted_lift(env, row, state, a)
+      except Exception as e:  # one bad row never stops the rest
+        print(f"pseudo_pose_lift: row {names[row]} failed: {e}", file=sys.stderr)
+        continue
+      res["name"] = names[row]
+      done[row] = res
+      log.write(json.dumps(res) + "\n")
+      log.flush()
+      print(f"[{i + 1}/{len(rows)}] {names[row]} ({parts[row]}): "
+            f"rise {res['rise_m'] if res['rise_m'] is None else round(res['rise_m'], 3)} m, "
+            f"SAD {res['sad_cm'] if res['sad_cm'] is None else round(res['sad_cm'], 1)} cm "
+            f"({time.time() - t0:.0f} s)", flush=True)
+  results = [done[r] for r in rows if r in done]
+  table = summarise(results, names, parts)
+  io.write_json(a.out_dir / "pseudo_pose_lift.json",
+                {"args": {k: (str(v) if isinstance(v, pathlib.Path) else v)
+                          for k, v in vars(a).items()},
+                 "groups": table, "rows": results})
+  io.write_text(a.out_dir / "pseudo_pose_lift.md", markdown(table, a))
+  print(markdown(table, a))
+  return 0
+
+
+if __name__ == "__main__":
+  sys.exit(main())

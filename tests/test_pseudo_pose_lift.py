@@ -1,0 +1,61 @@
+"""scripts/pseudo_pose_lift.py: row selection, servo targets, the table."""
+import importlib.util
+import pathlib
+
+import mujoco
+import numpy as np
+import pytest
+
+_PATH = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "pseudo_pose_lift.py"
+_spec = importlib.util.spec_from_file_location("pseudo_pose_lift", _PATH)
+ppl = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(ppl)
+
+NAMES = ["mug_0000#0", "mug_0000#1", "mug_0001#0", "mug_0001#1", "kettle_0000#2",
+         "kettle_0000#2@x1.5"]
+PARTS = ["body", "handle", "body", "handle", "handle", "handle"]
+
+
+def test_select_rows_caps_each_category_part():
+  assert ppl.select_rows(NAMES, PARTS, [], [], 1) == [0, 1, 4]
+  assert ppl.select_rows(NAMES, PARTS, ["mug"], ["handle"], 5) == [1, 3]
+  assert ppl.select_rows(NAMES, PARTS, ["kettle"], [], 5) == [4, 5]
+  assert ppl.select_rows(NAMES, PARTS, ["pan"], [], 5) == []
+
+
+def test_actuator_lengths_are_the_joint_and_tendon_positions():
+  """A position servo holding qpos has its target at the actuator length: the
+  joint angle for a joint actuator, sum coef * angle for a fixed tendon."""
+  m = mujoco.MjModel.from_xml_string("""
+  <mujoco><worldbody><body><joint name="a" axis="0 1 0"/><geom size=".01"/>
+    <body pos="0 0 .1"><joint name="b" axis="0 1 0"/><geom size=".01"/></body>
+  </body></worldbody>
+  <tendon><fixed name="t"><joint joint="a" coef="1"/><joint joint="b" coef="0.5"/></fixed></tendon>
+  <actuator><position joint="a" kp="10"/><position tendon="t" kp="10"/></actuator></mujoco>""")
+  q = np.array([0.3, -0.8])
+  np.testing.assert_allclose(ppl.actuator_lengths(m, q), [0.3, 0.3 - 0.4], atol=1e-12)
+
+
+def test_summarise_counts_lifts_and_lifts_on_the_part():
+  rows = [{"row": 1, "finite": True, "lifted": True, "sad_cm": 1.0, "touching_closed": 3},
+          {"row": 3, "finite": True, "lifted": True, "sad_cm": 6.0, "touching_closed": 1},
+          {"row": 0, "finite": True, "lifted": False, "sad_cm": 9.0, "touching_closed": 2},
+          {"row": 4, "finite": False, "lifted": False, "sad_cm": None}]
+  table = ppl.summarise(rows, NAMES, PARTS)
+  assert table["mug:handle"] == {"rows": 2, "lifted": 2, "lifted_pct": 100.0,
+                                 "lifted_on_part_pct": 50.0,
+                                 "median_sad_cm_lifted": 3.5, "nonfinite": 0,
+                                 "closed_on_object_pct": 50.0}
+  assert table["mug:body"]["lifted_pct"] == 0.0
+  assert table["mug:body"]["median_sad_cm_lifted"] is None
+  assert table["mug:body"]["closed_on_object_pct"] == 100.0
+  assert table["kettle:handle"]["nonfinite"] == 1
+  md = ppl.markdown(table, ppl.parse_args([str(_PATH.parent), "/tmp/unused"]))
+  assert "| mug:handle | 2 | 50 | 100 | 50 | 3.5 |" in md
+  assert "| kettle:handle | 1 | 0 | 0 | 0 | - |" in md
+
+
+def test_a_missing_run_folder_is_named(tmp_path, capsys):
+  with pytest.raises(SystemExit):
+    ppl.parse_args([str(tmp_path / "nope"), str(tmp_path / "out")])
+  assert "nope" in capsys.readouterr().err

@@ -194,6 +194,42 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
           "touching": touching, "sad_cm": sad}
 
 
+def thumb_opposition(targets: np.ndarray, points: np.ndarray, normals: np.ndarray,
+                     valid: np.ndarray, thumb: int = 0) -> float:
+  """cos of the angle between the thumb's contact normal and the other fingers'.
+
+  Each finger's normal is the map's outward normal at the valid point nearest
+  its IK target; the other fingers' normals are averaged. -1: the thumb
+  presses straight against the fingers (an antipodal pinch); 0: at right
+  angles to them, so nothing opposes the fingers' push.
+
+  Args:
+    targets: (F, 3) IK fingertip targets; points, normals: (N, 3); valid: (N,).
+  """
+  pts, nrm = points[valid], normals[valid]
+  near = np.argmin(np.linalg.norm(targets[:, None] - pts[None], axis=-1), axis=1)
+  n = nrm[near]
+  others = np.delete(n, thumb, axis=0).mean(0)
+  others = others / max(np.linalg.norm(others), 1e-9)
+  return float(n[thumb] @ others)
+
+
+def opposition_by_map_row(a) -> dict[tuple[int, int], float]:
+  """thumb_opposition of every (object_index, intent_index) of the run's maps."""
+  poses_dir = a.pseudo_pose_dir or a.run_dir / "ik" / a.hand
+  poses = np.load(poses_dir / "pseudo_poses.npz")
+  fingers = json.loads((poses_dir / "manifest.json").read_text()).get("finger_names", [])
+  thumb = fingers.index("thumb") if "thumb" in fingers else 0
+  maps = np.load(a.run_dir / "contact" / "contact_maps.npz")
+  out = {}
+  for r in range(maps["points"].shape[0]):
+    if maps["valid"][r].any():
+      out[(int(maps["object_index"][r]), int(maps["intent_index"][r]))] = thumb_opposition(
+          poses["fingertip_targets"][r], maps["points"][r], maps["normals"][r],
+          maps["valid"][r], thumb)
+  return out
+
+
 def summarise(results: list[dict], names: list[str], parts: list[str]) -> dict:
   groups = collections.defaultdict(list)
   for r in results:
@@ -209,6 +245,10 @@ def summarise(results: list[dict], names: list[str], parts: list[str]) -> dict:
         "lifted_on_part_pct": 100.0 * sum(r["sad_cm"] < 4.0 for r in lifted) / len(g),
         "median_sad_cm_lifted": (float(np.median([r["sad_cm"] for r in lifted]))
                                  if lifted else None),
+        # the pose's thumb pushes against the other fingers (cos < -0.5: > 120 deg)
+        "thumb_opposed_pct": 100.0 * sum(r.get("opposition_cos") is not None
+                                         and r["opposition_cos"] < -0.5
+                                         for r in g) / len(g),
         # closed on the object: at least two fingertips touch it before the lift
         "closed_on_object_pct": 100.0 * sum(r.get("touching_closed", 0) >= 2
                                             for r in g) / len(g),
@@ -222,12 +262,15 @@ def markdown(table: dict, a) -> str:
            f"max_extent {a.max_extent or 'as made'}, squeeze {a.squeeze}, "
            f"rise {a.rise} m, lifted = rose >= {a.lifted} m; phases "
            f"{a.seconds[0]}/{a.seconds[1]}/{a.seconds[2]} s.", "",
-           "| category:part | rows | >= 2 fingertips on it, closed % | lifted % "
-           "| lifted with SAD < 4 cm % | median SAD of lifts (cm) |",
-           "|---|---|---|---|---|---|"]
+           "Thumb opposed: the pose's thumb contact normal more than 120 degrees "
+           "from the other fingers' mean (thumb_opposition).", "",
+           "| category:part | rows | thumb opposed % | >= 2 fingertips on it, closed % "
+           "| lifted % | lifted with SAD < 4 cm % | median SAD of lifts (cm) |",
+           "|---|---|---|---|---|---|---|"]
   for key, t in table.items():
     sad = "-" if t["median_sad_cm_lifted"] is None else f"{t['median_sad_cm_lifted']:.1f}"
-    lines.append(f"| {key} | {t['rows']} | {t['closed_on_object_pct']:.0f} | "
+    lines.append(f"| {key} | {t['rows']} | {t['thumb_opposed_pct']:.0f} | "
+                 f"{t['closed_on_object_pct']:.0f} | "
                  f"{t['lifted_pct']:.0f} | {t['lifted_on_part_pct']:.0f} | {sad} |")
   return "\n".join(lines) + "\n"
 
@@ -251,6 +294,8 @@ def main(argv=None) -> int:
     for line in done_file.read_text().splitlines():
       r = json.loads(line)
       done[r["row"]] = r
+  opposition = opposition_by_map_row(a)
+  bank_key = lambda r: (int(env.bank.object_index[r]), int(env.bank.intent_index[r]))
   reset = jax.jit(env.reset_with_object)
   key = jax.random.PRNGKey(0)
   t0 = time.time()
@@ -265,6 +310,7 @@ def main(argv=None) -> int:
         print(f"pseudo_pose_lift: row {names[row]} failed: {e}", file=sys.stderr)
         continue
       res["name"] = names[row]
+      res["opposition_cos"] = opposition.get(bank_key(row))
       done[row] = res
       log.write(json.dumps(res) + "\n")
       log.flush()

@@ -37,22 +37,39 @@ def test_actuator_lengths_are_the_joint_and_tendon_positions():
 
 
 def test_summarise_counts_lifts_and_lifts_on_the_part():
-  rows = [{"row": 1, "finite": True, "lifted": True, "sad_cm": 1.0, "touching_closed": 3},
-          {"row": 3, "finite": True, "lifted": True, "sad_cm": 6.0, "touching_closed": 1},
+  rows = [{"row": 1, "finite": True, "lifted": True, "sad_cm": 1.0, "touching_closed": 3,
+           "opposition_cos": -0.9},
+          {"row": 3, "finite": True, "lifted": True, "sad_cm": 6.0, "touching_closed": 1,
+           "opposition_cos": None},
           {"row": 0, "finite": True, "lifted": False, "sad_cm": 9.0, "touching_closed": 2},
           {"row": 4, "finite": False, "lifted": False, "sad_cm": None}]
   table = ppl.summarise(rows, NAMES, PARTS)
   assert table["mug:handle"] == {"rows": 2, "lifted": 2, "lifted_pct": 100.0,
                                  "lifted_on_part_pct": 50.0,
                                  "median_sad_cm_lifted": 3.5, "nonfinite": 0,
-                                 "closed_on_object_pct": 50.0}
+                                 "closed_on_object_pct": 50.0, "thumb_opposed_pct": 50.0}
   assert table["mug:body"]["lifted_pct"] == 0.0
   assert table["mug:body"]["median_sad_cm_lifted"] is None
   assert table["mug:body"]["closed_on_object_pct"] == 100.0
   assert table["kettle:handle"]["nonfinite"] == 1
   md = ppl.markdown(table, ppl.parse_args([str(_PATH.parent), "/tmp/unused"]))
-  assert "| mug:handle | 2 | 50 | 100 | 50 | 3.5 |" in md
-  assert "| kettle:handle | 1 | 0 | 0 | 0 | - |" in md
+  assert "| mug:handle | 2 | 50 | 50 | 100 | 50 | 3.5 |" in md
+  assert "| kettle:handle | 1 | 0 | 0 | 0 | 0 | - |" in md
+
+
+def test_thumb_opposition_is_the_cosine_of_the_contact_normals():
+  points = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [5, 5, 5]])
+  valid = np.array([True, True, True, False])
+  thumb_x = np.array([[1.0, 0, 0], [-1, 0, 0], [-1, 0, 0], [1, 0, 0]])
+  targets = np.array([[0.1, 0, 0], [0.9, 0, 0], [1, 0.9, 0]])  # thumb, two fingers
+  assert ppl.thumb_opposition(targets, points, thumb_x, valid) == pytest.approx(-1.0)
+  side = np.array([[0.0, 1, 0], [-1, 0, 0], [-1, 0, 0], [0, 0, 1]])
+  assert ppl.thumb_opposition(targets, points, side, valid) == pytest.approx(0.0)
+  # the invalid point is never the nearest, however close a target is to it
+  far = np.array([[0.1, 0, 0], [4.9, 5, 5], [1, 0.9, 0]])
+  assert ppl.thumb_opposition(far, points, thumb_x, valid) == pytest.approx(-1.0)
+  # the thumb need not be finger 0
+  assert ppl.thumb_opposition(targets[::-1], points, thumb_x, valid, thumb=2) == pytest.approx(-1.0)
 
 
 def test_a_missing_run_folder_is_named(tmp_path, capsys):

@@ -196,12 +196,15 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
 
 def thumb_opposition(targets: np.ndarray, points: np.ndarray, normals: np.ndarray,
                      valid: np.ndarray, thumb: int = 0) -> float:
-  """cos of the angle between the thumb's contact normal and the other fingers'.
+  """How squarely the thumb and the other fingers pinch the part, in [-1, 1].
 
-  Each finger's normal is the map's outward normal at the valid point nearest
-  its IK target; the other fingers' normals are averaged. -1: the thumb
-  presses straight against the fingers (an antipodal pinch); 0: at right
-  angles to them, so nothing opposes the fingers' push.
+  With d the unit vector from the other fingers' mean IK target to the
+  thumb's, n_t the map's outward normal at the thumb's target and n_f the
+  mean of the others' (each at the valid point nearest the target): the
+  mean of n_t . d and -n_f . d. 1: each side's surface faces away from the
+  other, so the two push toward each other through the part (a pinch);
+  0: the normals lie across d, and nothing opposes the fingers' push; -1:
+  the surfaces face each other (the inside of a loop: pressing spreads).
 
   Args:
     targets: (F, 3) IK fingertip targets; points, normals: (N, 3); valid: (N,).
@@ -209,13 +212,17 @@ def thumb_opposition(targets: np.ndarray, points: np.ndarray, normals: np.ndarra
   pts, nrm = points[valid], normals[valid]
   near = np.argmin(np.linalg.norm(targets[:, None] - pts[None], axis=-1), axis=1)
   n = nrm[near]
-  others = np.delete(n, thumb, axis=0).mean(0)
-  others = others / max(np.linalg.norm(others), 1e-9)
-  return float(n[thumb] @ others)
+  others = np.delete(np.arange(len(targets)), thumb)
+  d = targets[thumb] - targets[others].mean(0)
+  d = d / max(np.linalg.norm(d), 1e-9)
+  n_f = n[others].mean(0)
+  n_f = n_f / max(np.linalg.norm(n_f), 1e-9)
+  return float(0.5 * (n[thumb] @ d - n_f @ d))
 
 
 def opposition_by_map_row(a) -> dict[tuple[int, int], float]:
-  """thumb_opposition of every (object_index, intent_index) of the run's maps."""
+  """thumb_opposition of every (object_index, intent_index) of the run's maps
+  (the IK rows are aligned with the maps; bank rows at other sizes share them)."""
   poses_dir = a.pseudo_pose_dir or a.run_dir / "ik" / a.hand
   poses = np.load(poses_dir / "pseudo_poses.npz")
   fingers = json.loads((poses_dir / "manifest.json").read_text()).get("finger_names", [])
@@ -245,9 +252,9 @@ def summarise(results: list[dict], names: list[str], parts: list[str]) -> dict:
         "lifted_on_part_pct": 100.0 * sum(r["sad_cm"] < 4.0 for r in lifted) / len(g),
         "median_sad_cm_lifted": (float(np.median([r["sad_cm"] for r in lifted]))
                                  if lifted else None),
-        # the pose's thumb pushes against the other fingers (cos < -0.5: > 120 deg)
-        "thumb_opposed_pct": 100.0 * sum(r.get("opposition_cos") is not None
-                                         and r["opposition_cos"] < -0.5
+        # the pose's thumb and fingers pinch the part (thumb_opposition > 0.5)
+        "thumb_opposed_pct": 100.0 * sum(r.get("opposition") is not None
+                                         and r["opposition"] > 0.5
                                          for r in g) / len(g),
         # closed on the object: at least two fingertips touch it before the lift
         "closed_on_object_pct": 100.0 * sum(r.get("touching_closed", 0) >= 2
@@ -262,8 +269,8 @@ def markdown(table: dict, a) -> str:
            f"max_extent {a.max_extent or 'as made'}, squeeze {a.squeeze}, "
            f"rise {a.rise} m, lifted = rose >= {a.lifted} m; phases "
            f"{a.seconds[0]}/{a.seconds[1]}/{a.seconds[2]} s.", "",
-           "Thumb opposed: the pose's thumb contact normal more than 120 degrees "
-           "from the other fingers' mean (thumb_opposition).", "",
+           "Thumb opposed: thumb_opposition > 0.5, the pose's thumb and other "
+           "fingers on surfaces facing away from each other (a pinch).", "",
            "| category:part | rows | thumb opposed % | >= 2 fingertips on it, closed % "
            "| lifted % | lifted with SAD < 4 cm % | median SAD of lifts (cm) |",
            "|---|---|---|---|---|---|---|"]
@@ -310,7 +317,7 @@ def main(argv=None) -> int:
         print(f"pseudo_pose_lift: row {names[row]} failed: {e}", file=sys.stderr)
         continue
       res["name"] = names[row]
-      res["opposition_cos"] = opposition.get(bank_key(row))
+      res["opposition"] = opposition.get(bank_key(row))
       done[row] = res
       log.write(json.dumps(res) + "\n")
       log.flush()

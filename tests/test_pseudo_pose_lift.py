@@ -38,9 +38,9 @@ def test_actuator_lengths_are_the_joint_and_tendon_positions():
 
 def test_summarise_counts_lifts_and_lifts_on_the_part():
   rows = [{"row": 1, "finite": True, "lifted": True, "sad_cm": 1.0, "touching_closed": 3,
-           "opposition_cos": -0.9},
+           "opposition": 0.9},
           {"row": 3, "finite": True, "lifted": True, "sad_cm": 6.0, "touching_closed": 1,
-           "opposition_cos": None},
+           "opposition": None},
           {"row": 0, "finite": True, "lifted": False, "sad_cm": 9.0, "touching_closed": 2},
           {"row": 4, "finite": False, "lifted": False, "sad_cm": None}]
   table = ppl.summarise(rows, NAMES, PARTS)
@@ -57,19 +57,25 @@ def test_summarise_counts_lifts_and_lifts_on_the_part():
   assert "| kettle:handle | 1 | 0 | 0 | 0 | 0 | - |" in md
 
 
-def test_thumb_opposition_is_the_cosine_of_the_contact_normals():
-  points = np.array([[0.0, 0, 0], [1, 0, 0], [1, 1, 0], [5, 5, 5]])
+def test_thumb_opposition_tells_a_pinch_from_a_spread_and_a_push():
+  # a 2 cm slab between x = 0 and x = 0.02: thumb on the face at x = 0, two
+  # fingers on the face at x = 0.02
+  points = np.array([[0.0, 0, 0], [0.02, -0.005, 0], [0.02, 0.005, 0], [5, 5, 5]])
   valid = np.array([True, True, True, False])
-  thumb_x = np.array([[1.0, 0, 0], [-1, 0, 0], [-1, 0, 0], [1, 0, 0]])
-  targets = np.array([[0.1, 0, 0], [0.9, 0, 0], [1, 0.9, 0]])  # thumb, two fingers
-  assert ppl.thumb_opposition(targets, points, thumb_x, valid) == pytest.approx(-1.0)
-  side = np.array([[0.0, 1, 0], [-1, 0, 0], [-1, 0, 0], [0, 0, 1]])
-  assert ppl.thumb_opposition(targets, points, side, valid) == pytest.approx(0.0)
+  targets = np.array([[0.001, 0, 0], [0.019, -0.005, 0], [0.019, 0.005, 0]])  # thumb first
+  pinch = np.array([[-1.0, 0, 0], [1, 0, 0], [1, 0, 0], [0, 0, 1]])     # outward
+  assert ppl.thumb_opposition(targets, points, pinch, valid) == pytest.approx(1.0, abs=0.01)
+  spread = -pinch                        # the faces of a gap, facing each other
+  assert ppl.thumb_opposition(targets, points, spread, valid) == pytest.approx(-1.0, abs=0.01)
+  across = np.array([[0.0, 0, 1], [0, 0, 1], [0, 0, 1], [1, 0, 0]])     # all facing up
+  assert ppl.thumb_opposition(targets, points, across, valid) == pytest.approx(0.0, abs=0.01)
   # the invalid point is never the nearest, however close a target is to it
-  far = np.array([[0.1, 0, 0], [4.9, 5, 5], [1, 0.9, 0]])
-  assert ppl.thumb_opposition(far, points, thumb_x, valid) == pytest.approx(-1.0)
+  far = targets.copy()
+  far[1] = [4.9, 5, 5]
+  assert ppl.thumb_opposition(far, points, pinch, valid) > 0.5
   # the thumb need not be finger 0
-  assert ppl.thumb_opposition(targets[::-1], points, thumb_x, valid, thumb=2) == pytest.approx(-1.0)
+  assert ppl.thumb_opposition(targets[::-1], points, pinch, valid, thumb=2) == \
+      pytest.approx(1.0, abs=0.01)
 
 
 def test_a_missing_run_folder_is_named(tmp_path, capsys):

@@ -36,8 +36,8 @@ import jax
 import mujoco
 import numpy as np
 
-from second_grasp_jax import envs, io
-from second_grasp_jax.envs import lift
+from second_grasp_jax import envs, io, objects
+from second_grasp_jax.envs import lift, rewards
 
 
 def parse_args(argv=None):
@@ -80,13 +80,12 @@ def load_env(a) -> lift.LiftEnv:
       "randomize.pseudo_pose_reset": 1.0, "spawn_xy_noise": 0.0, "spawn_yaw_noise": 0.0})
 
 
-def select_rows(row_names: list[str], parts: list[str], categories: list[str],
+def select_rows(row_categories: list[str], parts: list[str], categories: list[str],
                 wanted_parts: list[str], per_group: int) -> list[int]:
   """Bank rows of the wanted categories and parts, at most per_group each."""
   taken = collections.Counter()
   rows = []
-  for r, (name, part) in enumerate(zip(row_names, parts)):
-    cat = name.split("#")[0].rsplit("_", 1)[0]
+  for r, (cat, part) in enumerate(zip(row_categories, parts)):
     if (categories and cat not in categories) or (wanted_parts and part not in wanted_parts):
       continue
     if taken[(cat, part)] < per_group:
@@ -166,26 +165,22 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   def rise(u):
     d.ctrl[z_ctrl] = min(hi[z_ctrl], wrist_goal[2] + u * a.rise)
 
-  pts = np.asarray(env.bank.contact_points[row], np.float64)
-  valid = np.asarray(env.bank.contact_valid[row]) > 0
-
   def touch_and_sad():
-    # SAD as the env defines it (rewards.success_affordance_distance), touching
-    # taken from C's contacts: mean over touching fingertips, else over all
-    tips = d.site_xpos[idx.fingertip_sites]
+    # the env's SAD (rewards.success_affordance_distance), touching taken
+    # from C's contacts of the fingertips' bodies with the object
     rot = d.xmat[idx.object_body].reshape(3, 3)
-    tips_obj = (tips - d.xpos[idx.object_body]) @ rot
-    region = np.linalg.norm(tips_obj[:, None] - pts[None][:, valid], axis=-1).min(1)
+    tips_obj = (d.site_xpos[idx.fingertip_sites] - d.xpos[idx.object_body]) @ rot
+    region = rewards.region_distance(tips_obj, env.bank.contact_points[row],
+                                     env.bank.contact_valid[row])
     touch = touching_tips(m, d, m.site_bodyid[idx.fingertip_sites], idx.object_body)
-    return int(touch.sum()), 100 * float(region[touch].mean() if touch.any()
-                                         else region.mean())
+    return int(touch.sum()), 100 * float(rewards.success_affordance_distance(region, touch))
 
-  ok = run(n_desc, descend) and run(n_close, close)
-  if not ok:
-    return {"row": row, "finite": False, "lifted": False, "rise_m": None, "sad_cm": None}
+  not_finite = {"row": row, "finite": False, "lifted": False, "rise_m": None, "sad_cm": None}
+  if not (run(n_desc, descend) and run(n_close, close)):
+    return not_finite
   touching_closed, sad_closed = touch_and_sad()
   if not run(n_lift, rise):
-    return {"row": row, "finite": False, "lifted": False, "rise_m": None, "sad_cm": None}
+    return not_finite
   z_end = float(d.qpos[obj_q + 2])
   touching, sad = touch_and_sad()
   return {"row": row, "finite": True, "rise_m": z_end - float(obj0[2]),
@@ -237,11 +232,30 @@ def opposition_by_map_row(a) -> dict[tuple[int, int], float]:
   return out
 
 
-def summarise(results: list[dict], names: list[str], parts: list[str]) -> dict:
+def _opposed(r: dict) -> bool:
+  """The row's pose pinches the part (thumb_opposition > 0.5)."""
+  return r.get("opposition") is not None and r["opposition"] > 0.5
+
+
+def overall(results: list[dict]) -> dict:
+  """The figures over all rows, and the lift rate with and without a pinch."""
+  closed = [r["sad_closed_cm"] for r in results if r.get("sad_closed_cm") is not None]
+  pinch = [r["lifted"] for r in results if _opposed(r)]
+  other = [r["lifted"] for r in results if not _opposed(r)]
+  pct = lambda xs: 100.0 * sum(xs) / len(xs) if xs else None
+  return {"rows": len(results),
+          "lifted_pct": pct([r["lifted"] for r in results]),
+          "closed_on_object_pct": pct([r.get("touching_closed", 0) >= 2 for r in results]),
+          "median_sad_closed_cm": float(np.median(closed)) if closed else None,
+          "thumb_opposed_pct": pct([_opposed(r) for r in results]),
+          "lifted_pct_opposed": pct(pinch), "rows_opposed": len(pinch),
+          "lifted_pct_not_opposed": pct(other), "rows_not_opposed": len(other)}
+
+
+def summarise(results: list[dict], row_categories: list[str], parts: list[str]) -> dict:
   groups = collections.defaultdict(list)
   for r in results:
-    cat = names[r["row"]].split("#")[0].rsplit("_", 1)[0]
-    groups[f"{cat}:{parts[r['row']]}"].append(r)
+    groups[f"{row_categories[r['row']]}:{parts[r['row']]}"].append(r)
   table = {}
   for key in sorted(groups):
     g = groups[key]
@@ -252,10 +266,7 @@ def summarise(results: list[dict], names: list[str], parts: list[str]) -> dict:
         "lifted_on_part_pct": 100.0 * sum(r["sad_cm"] < 4.0 for r in lifted) / len(g),
         "median_sad_cm_lifted": (float(np.median([r["sad_cm"] for r in lifted]))
                                  if lifted else None),
-        # the pose's thumb and fingers pinch the part (thumb_opposition > 0.5)
-        "thumb_opposed_pct": 100.0 * sum(r.get("opposition") is not None
-                                         and r["opposition"] > 0.5
-                                         for r in g) / len(g),
+        "thumb_opposed_pct": 100.0 * sum(_opposed(r) for r in g) / len(g),
         # closed on the object: at least two fingertips touch it before the lift
         "closed_on_object_pct": 100.0 * sum(r.get("touching_closed", 0) >= 2
                                             for r in g) / len(g),
@@ -263,14 +274,21 @@ def summarise(results: list[dict], names: list[str], parts: list[str]) -> dict:
   return table
 
 
-def markdown(table: dict, a) -> str:
+def markdown(table: dict, total: dict, a) -> str:
   poses = a.pseudo_pose_dir or a.run_dir / "ik" / a.hand
+  f = lambda v, fmt=".1f": "-" if v is None else format(v, fmt)
   lines = [f"# Open-loop lifts from the pseudo poses ({poses}, MuJoCo C)", "",
            f"max_extent {a.max_extent or 'as made'}, squeeze {a.squeeze}, "
            f"rise {a.rise} m, lifted = rose >= {a.lifted} m; phases "
            f"{a.seconds[0]}/{a.seconds[1]}/{a.seconds[2]} s.", "",
            "Thumb opposed: thumb_opposition > 0.5, the pose's thumb and other "
            "fingers on surfaces facing away from each other (a pinch).", "",
+           f"All {total['rows']} rows: thumb opposed {f(total['thumb_opposed_pct'])} %, "
+           f">= 2 fingertips on the object closed {f(total['closed_on_object_pct'])} % "
+           f"(median SAD {f(total['median_sad_closed_cm'], '.2f')} cm), lifted "
+           f"{f(total['lifted_pct'])} %: {f(total['lifted_pct_opposed'])} % of the "
+           f"{total['rows_opposed']} opposed rows, {f(total['lifted_pct_not_opposed'])} % "
+           f"of the other {total['rows_not_opposed']}.", "",
            "| category:part | rows | thumb opposed % | >= 2 fingertips on it, closed % "
            "| lifted % | lifted with SAD < 4 cm % | median SAD of lifts (cm) |",
            "|---|---|---|---|---|---|---|"]
@@ -287,10 +305,12 @@ def main(argv=None) -> int:
   a.out_dir.mkdir(parents=True, exist_ok=True)
   env = load_env(a)
   names = list(env.row_names)
+  manifest = objects.load_manifest(a.run_dir / "objects").objects
+  cats = [manifest[int(o)].category for o in np.asarray(env.bank.object_index)]
   maps = json.loads((a.run_dir / "contact" / "manifest.json").read_text())["rows"]
   by_key = {f"{r['object_id']}#{r['intent_index']}": r["part"] for r in maps}
   parts = [by_key.get(n.split("@")[0], "?") for n in names]
-  rows = select_rows(names, parts, a.categories, a.parts, a.per_group)
+  rows = select_rows(cats, parts, a.categories, a.parts, a.per_group)
   if not rows:
     print(f"pseudo_pose_lift: no rows of categories {a.categories or 'all'} and "
           f"parts {a.parts or 'all'} in {a.run_dir}", file=sys.stderr)
@@ -326,13 +346,14 @@ def main(argv=None) -> int:
             f"SAD {res['sad_cm'] if res['sad_cm'] is None else round(res['sad_cm'], 1)} cm "
             f"({time.time() - t0:.0f} s)", flush=True)
   results = [done[r] for r in rows if r in done]
-  table = summarise(results, names, parts)
+  table, total = summarise(results, cats, parts), overall(results)
   io.write_json(a.out_dir / "pseudo_pose_lift.json",
                 {"args": {k: (str(v) if isinstance(v, pathlib.Path) else v)
                           for k, v in vars(a).items()},
-                 "groups": table, "rows": results})
-  io.write_text(a.out_dir / "pseudo_pose_lift.md", markdown(table, a))
-  print(markdown(table, a))
+                 "overall": total, "groups": table, "rows": results})
+  text = markdown(table, total, a)
+  io.write_text(a.out_dir / "pseudo_pose_lift.md", text)
+  print(text)
   return 0
 
 

@@ -11,16 +11,18 @@ _spec = importlib.util.spec_from_file_location("pseudo_pose_lift", _PATH)
 ppl = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(ppl)
 
-NAMES = ["mug_0000#0", "mug_0000#1", "mug_0001#0", "mug_0001#1", "kettle_0000#2",
-         "kettle_0000#2@x1.5"]
+# per bank row, as main() reads them from the objects manifest and the maps
+# (rows: mug_0000#0, mug_0000#1, mug_0001#0, mug_0001#1, kettle_0000#2 and
+# kettle_0000#2 at x1.5)
+CATS = ["mug", "mug", "mug", "mug", "kettle", "kettle"]
 PARTS = ["body", "handle", "body", "handle", "handle", "handle"]
 
 
 def test_select_rows_caps_each_category_part():
-  assert ppl.select_rows(NAMES, PARTS, [], [], 1) == [0, 1, 4]
-  assert ppl.select_rows(NAMES, PARTS, ["mug"], ["handle"], 5) == [1, 3]
-  assert ppl.select_rows(NAMES, PARTS, ["kettle"], [], 5) == [4, 5]
-  assert ppl.select_rows(NAMES, PARTS, ["pan"], [], 5) == []
+  assert ppl.select_rows(CATS, PARTS, [], [], 1) == [0, 1, 4]
+  assert ppl.select_rows(CATS, PARTS, ["mug"], ["handle"], 5) == [1, 3]
+  assert ppl.select_rows(CATS, PARTS, ["kettle"], [], 5) == [4, 5]
+  assert ppl.select_rows(CATS, PARTS, ["pan"], [], 5) == []
 
 
 def test_actuator_lengths_are_the_joint_and_tendon_positions():
@@ -43,7 +45,7 @@ def test_summarise_counts_lifts_and_lifts_on_the_part():
            "opposition": None},
           {"row": 0, "finite": True, "lifted": False, "sad_cm": 9.0, "touching_closed": 2},
           {"row": 4, "finite": False, "lifted": False, "sad_cm": None}]
-  table = ppl.summarise(rows, NAMES, PARTS)
+  table = ppl.summarise(rows, CATS, PARTS)
   assert table["mug:handle"] == {"rows": 2, "lifted": 2, "lifted_pct": 100.0,
                                  "lifted_on_part_pct": 50.0,
                                  "median_sad_cm_lifted": 3.5, "nonfinite": 0,
@@ -52,9 +54,16 @@ def test_summarise_counts_lifts_and_lifts_on_the_part():
   assert table["mug:body"]["median_sad_cm_lifted"] is None
   assert table["mug:body"]["closed_on_object_pct"] == 100.0
   assert table["kettle:handle"]["nonfinite"] == 1
-  md = ppl.markdown(table, ppl.parse_args([str(_PATH.parent), "/tmp/unused"]))
+  total = ppl.overall(rows)
+  assert total["rows"] == 4 and total["lifted_pct"] == 50.0
+  assert total["thumb_opposed_pct"] == 25.0
+  assert (total["lifted_pct_opposed"], total["rows_opposed"]) == (100.0, 1)
+  assert total["lifted_pct_not_opposed"] == pytest.approx(100.0 / 3)
+  assert total["median_sad_closed_cm"] is None  # no row recorded it
+  md = ppl.markdown(table, total, ppl.parse_args([str(_PATH.parent), "/tmp/unused"]))
   assert "| mug:handle | 2 | 50 | 50 | 100 | 50 | 3.5 |" in md
   assert "| kettle:handle | 1 | 0 | 0 | 0 | 0 | - |" in md
+  assert "All 4 rows: thumb opposed 25.0 %" in md
 
 
 def test_thumb_opposition_tells_a_pinch_from_a_spread_and_a_push():

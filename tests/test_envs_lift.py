@@ -117,6 +117,20 @@ def test_worlds_hold_different_objects(env, first):
                              np.linalg.norm(sizes, axis=-1), rtol=1e-6)
 
 
+def test_a_new_reset_key_redraws_the_worlds_objects(env, fns, first):
+  # ppo.num_resets_per_eval > 0 relies on this: Brax resets every world with
+  # fresh keys between epochs, and only then do worlds change object.
+  _, reset, _ = fns
+  draws = [np.asarray(first.info["object_id"]).tolist()]
+  for seed in (4, 5, 6, 7):
+    draws.append(np.asarray(
+        reset(jax.random.split(jax.random.PRNGKey(seed), WORLDS)).info["object_id"]).tolist())
+  assert all(len(set(d)) == WORLDS for d in draws), draws
+  assert len({tuple(d) for d in draws}) > 1, draws
+  seen = {r for d in draws for r in d}
+  assert len(seen) > WORLDS and seen <= set(range(env.bank.size)), draws
+
+
 def test_objects_rest_on_their_own_geometry(env, settle):
   """After the fall each object rests with its own lowest proxy on the table,
   and the table contacts are on different geometry per world."""

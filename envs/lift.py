@@ -157,8 +157,12 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # speaks of an IK-derived "initial hand pose"; with the default start the
       # guidance terms are near zero (docs/benchmarks/train.md). Training only:
       # evaluation starts every world at the default pose.
+      # part_weights: (part, weight) pairs; the training wrapper gives each
+      # row worlds in proportion to its part's weight (others weigh 1), e.g.
+      # (("handle", 3.0),) trains handle rows on three times the worlds.
       randomize=dict(mass_scale=(1.0, 1.0), object_scales=(1.0,),
-                     max_scaled_extent=0.0, pseudo_pose_reset=0.0),
+                     max_scaled_extent=0.0, pseudo_pose_reset=0.0,
+                     part_weights=()),
       # region_in_world: the actor also sees the requested region where the
       # hand is: its centroid relative to the palm, its principal axis in the
       # world frame, each fingertip relative to the centroid and each
@@ -245,6 +249,12 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
     bad("data.max_extent", "must be >= 0 (m; 0: objects as made)")
   if not cfg.randomize.max_scaled_extent >= 0:
     bad("randomize.max_scaled_extent", "must be >= 0 (m; 0: no limit)")
+  pw = cfg.randomize.part_weights
+  if not (isinstance(pw, (tuple, list)) and all(
+      isinstance(e, (tuple, list)) and len(e) == 2 and isinstance(e[0], str)
+      and isinstance(e[1], (int, float)) and e[1] > 0 for e in pw)):
+    bad("randomize.part_weights", "needs (part name, weight > 0) pairs, "
+        "e.g. (('handle', 3.0),)")
 
 
 def wrist_fk(chain: scene_lib.WristChain, q: jax.Array):
@@ -340,6 +350,7 @@ class LiftEnv:
                                   num_tips, seed=d.seed)
     self._check_bank(bank, nq_hand, num_tips)
     self._bank = bank
+    self.row_weights = self._row_weights(bank)
     if not self.row_names:
       self.row_names = [f"row{k}" for k in range(bank.size)]
     self._setup_init_pose()
@@ -349,6 +360,17 @@ class LiftEnv:
       self._check_wrist_chain_is_xyz()
       self._pseudo_low = self._pseudo_pose_low()
       self._warn_pseudo_starts_inside()
+
+  def _row_weights(self, bank: bank_lib.ObjectBank) -> np.ndarray | None:
+    """(K,) training weights from `randomize.part_weights`; None: all equal."""
+    part_weights = tuple(self._config.randomize.part_weights)
+    if not part_weights:
+      return None
+    contact_dir = self._config.data.contact_dir
+    parts = (bank_lib.row_parts(contact_dir, np.asarray(bank.object_index),
+                                np.asarray(bank.intent_index))
+             if contact_dir else [""] * bank.size)
+    return bank_lib.part_row_weights(parts, part_weights)
 
   # --------------------------------------------------------------------------
   # Properties (Playground names).

@@ -416,6 +416,48 @@ def _manifest_objects(objects_dir: pathlib.Path) -> list[tuple[str, pathlib.Path
           for o in manifest["objects"]]
 
 
+def row_parts(contact_dir, object_index: np.ndarray,
+              intent_index: np.ndarray) -> list[str]:
+  """The requested part's name ("" when unknown) of each bank row.
+
+  Args:
+    contact_dir: the contact stage's folder (contact_maps.npz and the
+      manifest.json whose `rows` are aligned with the maps' rows).
+    object_index, intent_index: (K,) the bank's `object_index`, `intent_index`.
+  """
+  contact_dir = pathlib.Path(contact_dir)
+  manifest = contact_dir / "manifest.json"
+  if not manifest.exists():
+    return [""] * len(object_index)
+  rows = json.loads(manifest.read_text()).get("rows", [])
+  with np.load(contact_dir / "contact_maps.npz") as maps:
+    keys = zip(maps["object_index"].tolist(), maps["intent_index"].tolist())
+    part = {key: str(row.get("part", "")) for key, row in zip(keys, rows)}
+  return [part.get((int(o), int(k)), "")
+          for o, k in zip(np.asarray(object_index), np.asarray(intent_index))]
+
+
+def part_row_weights(parts: Sequence[str],
+                     part_weights: Sequence[tuple[str, float]]) -> np.ndarray:
+  """(K,) float64 sampling weight of each row: its part's weight, else 1.
+
+  Args:
+    parts: (K,) each row's requested part (`row_parts`).
+    part_weights: (part, weight > 0) pairs, e.g. (("handle", 3.0),).
+
+  Raises:
+    ValueError: naming a part that no row requests (a typo would otherwise
+      silently weigh nothing).
+  """
+  lookup = {str(p): float(w) for p, w in part_weights}
+  missing = sorted(set(lookup) - set(parts))
+  if missing:
+    known = sorted(set(parts) - {""})
+    raise ValueError(f"randomize.part_weights: no row requests {missing}; "
+                     f"the rows' parts are {known}")
+  return np.array([lookup.get(p, 1.0) for p in parts], np.float64)
+
+
 def half_diagonal(collision: Mapping[str, Any]) -> float:
   """Half the diagonal (m) of an object's axis-aligned bounding box.
 

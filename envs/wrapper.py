@@ -77,19 +77,38 @@ class Wrapper:
     return getattr(self.env, name)
 
 
-class ObjectVmapWrapper(Wrapper):
-  """Vectorises the env and spreads the bank's objects evenly over the worlds.
+def spread_rows(key: jax.Array, num_worlds: int, size: int,
+                weights=None) -> jax.Array:
+  """(num_worlds,) int32 bank rows for the worlds of one reset.
 
-  reset(rng (B, 2)): world b gets bank row perm[b % K] for a random permutation
-  perm of the K rows (drawn from rng[0]), so a batch of B >= K worlds holds every
-  object, and B < K worlds hold B distinct objects.
+  Unweighted: world b gets perm[b % size] for a random permutation perm, so
+  B >= K worlds hold every row and B < K worlds hold B distinct rows.
+  Weighted ((size,) weights > 0): systematic sampling over the permuted rows,
+  so row k gets floor or ceil of B w_k / sum(w) worlds (at least one where that
+  is >= 1), and the rows of equal weight still share the worlds evenly.
+  """
+  perm = jax.random.permutation(jax.random.fold_in(key, 7), size)
+  if weights is None:
+    return perm[jnp.arange(num_worlds) % size]
+  w = jnp.asarray(weights, jnp.float32)[perm]
+  edges = jnp.cumsum(w) / jnp.sum(w)
+  offset = jax.random.uniform(jax.random.fold_in(key, 8), ())
+  u = (jnp.arange(num_worlds) + offset) / num_worlds
+  slot = jnp.minimum(jnp.searchsorted(edges, u, side="right"), size - 1)
+  return perm[slot]
+
+
+class ObjectVmapWrapper(Wrapper):
+  """Vectorises the env and spreads the bank's objects over the worlds.
+
+  reset(rng (B, 2)): the worlds' rows are `spread_rows(rng[0], B, K, w)`, w the
+  env's `row_weights` (`randomize.part_weights`; None: every row alike).
   """
 
   def reset(self, rng: jax.Array):
-    num_worlds = rng.shape[0]
-    size = self.env.unwrapped.bank.size
-    perm = jax.random.permutation(jax.random.fold_in(rng[0], 7), size)
-    rows = perm[jnp.arange(num_worlds) % size]
+    env = self.env.unwrapped
+    rows = spread_rows(rng[0], rng.shape[0], env.bank.size,
+                       getattr(env, "row_weights", None))
     return jax.vmap(self.env.reset_with_object)(rng, rows)
 
   def step(self, state, action: jax.Array):

@@ -694,3 +694,48 @@ def test_half_diagonal_spans_the_pieces_vertices_not_the_padding():
                              0.5 * np.linalg.norm(np.ptp(used, axis=0)), rtol=1e-12)
   del col["piece_verts"]
   np.testing.assert_allclose(object_bank.half_diagonal(col), 0.5 * np.sqrt(3), rtol=1e-12)
+
+
+def test_spread_rows_weighted_gives_worlds_in_proportion():
+  from second_grasp_jax.envs import wrapper
+  key = jax.random.PRNGKey(2)
+  perm = jax.random.permutation(jax.random.fold_in(key, 7), 5)
+  np.testing.assert_array_equal(wrapper.spread_rows(key, 12, 5),
+                                np.asarray(perm)[np.arange(12) % 5])
+  for b, w in ((100, [1, 2, 3, 4]), (7, [1, 1, 1, 1, 3]), (10, [1, 1, 1])):
+    for seed in range(4):
+      rows = np.asarray(wrapper.spread_rows(jax.random.PRNGKey(seed), b, len(w),
+                                            np.array(w, float)))
+      counts = np.bincount(rows, minlength=len(w))
+      share = b * np.array(w, float) / sum(w)
+      assert counts.sum() == b and np.all(counts >= np.floor(share - 1e-6)), (counts, share)
+      assert np.all(counts <= np.ceil(share + 1e-6)), (counts, share)
+  # equal weights: every row once when B == K, as unweighted
+  rows = np.asarray(wrapper.spread_rows(key, 6, 6, np.ones(6)))
+  assert sorted(rows.tolist()) == list(range(6))
+
+
+def test_part_weights_weigh_the_rows_of_a_part(tmp_path, env):
+  from second_grasp_jax.envs import wrapper
+  nq, tips = len(env.index.hand_qpos), len(env.index.fingertip_sites)
+  objects, contact, ik = _write_run(tmp_path, nq, tips)
+  parts = [("cube", 0, "body"), ("bar", 0, "body"), ("bar", 1, "handle"),
+           ("ghost", 0, "body")]
+  (contact / "manifest.json").write_text(json.dumps({"rows": [
+      {"object_id": o, "intent_index": k, "part": p} for o, k, p in parts]}))
+  dirs = {"data.objects_dir": str(objects), "data.contact_dir": str(contact),
+          "data.pseudo_pose_dir": str(ik)}
+  e = envs.load("ShadowLift", config_overrides={
+      **SMALL, **dirs, "randomize.part_weights": (("handle", 3.0),)})
+  assert e.row_names == ["cube#0", "bar#0", "bar#1"]
+  np.testing.assert_array_equal(e.row_weights, [1.0, 1.0, 3.0])
+  rows = np.asarray(wrapper.spread_rows(jax.random.PRNGKey(0), 50, 3, e.row_weights))
+  np.testing.assert_array_equal(np.bincount(rows, minlength=3), [10, 10, 30])
+  assert envs.load("ShadowLift", config_overrides={**SMALL, **dirs}).row_weights is None
+  with pytest.raises(ValueError, match=r"no row requests \['lid'\].*'body', 'handle'"):
+    envs.load("ShadowLift", config_overrides={
+        **SMALL, **dirs, "randomize.part_weights": (("lid", 2.0),)})
+  for bad in ((("handle", 0.0),), ("handle",), ((3, 1.0),)):
+    with pytest.raises(ValueError, match="randomize.part_weights"):
+      envs.load("ShadowLift", config_overrides={
+          **SMALL, **dirs, "randomize.part_weights": bad})

@@ -332,6 +332,7 @@ def test_gpu_env_overrides_are_env_keys_and_eval_switches_randomisation_off(
   assert seen["randomize.mass_scale"] == (1.0, 1.0)
   assert seen["randomize.object_scales"] == (1.0,)
   assert seen["randomize.pseudo_pose_reset"] == 0.0
+  assert seen["randomize.part_weights"] == ()
   assert seen["impl"] == "warp"
 
 

@@ -92,9 +92,10 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   """`split -> (env, rows)` over one env holding every row.
 
   Evaluation sees the objects as they were made, from the default start:
-  training's mass randomisation, scaled copies and pseudo-pose starts
-  (`randomize.mass_scale`, `randomize.object_scales`,
-  `randomize.pseudo_pose_reset` in env.overrides) are switched off. For
+  training's mass randomisation, scaled copies, pseudo-pose starts and part
+  weights (`randomize.mass_scale`, `randomize.object_scales`,
+  `randomize.pseudo_pose_reset`, `randomize.part_weights` in env.overrides)
+  are switched off. For
   diagnosis, `eval.object_scale` / `eval.mass_scale` (default 1) evaluate every
   object at one uniform size (mass x s^3 with it) / one mass factor,
   `eval.max_extent` (m, default 0: off) scales the objects larger than that
@@ -107,7 +108,7 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   size, mass = float(ev.object_scale), float(ev.mass_scale)
   extra = {"randomize.mass_scale": (mass, mass), "randomize.object_scales": (size,),
            "randomize.max_scaled_extent": 0.0, "randomize.pseudo_pose_reset": 0.0,
-           "data.max_extent": float(ev.max_extent)}
+           "randomize.part_weights": (), "data.max_extent": float(ev.max_extent)}
   if ev.impl:
     extra["impl"] = str(ev.impl)
   env = _load_full(cfg, dirs, extra)

@@ -55,7 +55,8 @@ def parse_args(argv=None):
   p.add_argument("--per-group", type=int, default=6,
                  help="rows per (category, part), first in bank order")
   p.add_argument("--squeeze", type=float, default=0.6,
-                 help="finger targets this share past the pose, away from the open hand")
+                 help="finger targets this share past the pose, away from the open "
+                      "hand (0-3; clipped to the servo ranges)")
   p.add_argument("--rise", type=float, default=0.15, help="m the wrist target rises")
   p.add_argument("--lifted", type=float, default=0.05,
                  help="m the object must rise to count as lifted")
@@ -66,8 +67,10 @@ def parse_args(argv=None):
   a = p.parse_args(argv)
   if not a.run_dir.is_dir():
     p.error(f"run folder {a.run_dir} does not exist")
-  if not 0 <= a.squeeze <= 1:
-    p.error(f"--squeeze {a.squeeze}: must be in [0, 1]")
+  # the targets are clipped to the actuators' ranges, so a large squeeze
+  # closes every finger as far as its servo goes
+  if not 0 <= a.squeeze <= 3:
+    p.error(f"--squeeze {a.squeeze}: must be in [0, 3]")
   return a
 
 

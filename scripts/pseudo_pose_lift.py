@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 
 from second_grasp_jax import envs, io, objects
-from second_grasp_jax.envs import lift, rewards
+from second_grasp_jax.envs import lift, object_bank, rewards
 
 
 def parse_args(argv=None):
@@ -310,9 +310,8 @@ def main(argv=None) -> int:
   names = list(env.row_names)
   manifest = objects.load_manifest(a.run_dir / "objects").objects
   cats = [manifest[int(o)].category for o in np.asarray(env.bank.object_index)]
-  maps = json.loads((a.run_dir / "contact" / "manifest.json").read_text())["rows"]
-  by_key = {f"{r['object_id']}#{r['intent_index']}": r["part"] for r in maps}
-  parts = [by_key.get(n.split("@")[0], "?") for n in names]
+  parts = [p or "?" for p in object_bank.row_parts(
+      a.run_dir / "contact", env.bank.object_index, env.bank.intent_index)]
   rows = select_rows(cats, parts, a.categories, a.parts, a.per_group)
   if not rows:
     print(f"pseudo_pose_lift: no rows of categories {a.categories or 'all'} and "

@@ -9,7 +9,9 @@ For each selected bank row of a run, with no policy:
   3. close: the finger servo targets ramp to the pose's joints, `--squeeze`
      further on from the open hand (actuator lengths at those joints, so the
      Shadow Hand's coupled distal joints are driven through their tendons);
-  4. lift: the wrist z target rises by `--rise` metres, then holds.
+  4. lift: the wrist z target rises by `--rise` metres from the pose's height
+     (`--rise-from-wrist`: from where the wrist stands, which is above it when
+     the object stopped the hand; the row's `stalled_cm`), then holds.
 It reports per (category, part) how often the object rose by at least
 `--lifted` metres, and how far the touching fingertips ended from the
 requested part (SAD: fingertips whose bodies touch the object; 4 cm is ISR's
@@ -19,7 +21,8 @@ a high rate says the requested part is liftable by this hand at this size.
 
 Usage: .venv/bin/python scripts/pseudo_pose_lift.py RUN_DIR OUT_DIR
           [--categories kettle mug] [--parts handle] [--max-extent 0.15]
-          [--per-group 6] [--squeeze 0.6] [--rise 0.15]
+          [--per-group 6] [--squeeze 0.6] [--rise 0.15] [--rise-from-wrist]
+          [--names mug_0000#1 --trace]   # one row, step by step
 Writes OUT_DIR/pseudo_pose_lift.{json,md} (atomically); rows are resumed from
 OUT_DIR/rows.jsonl, so an interrupted run continues where it stopped.
 """
@@ -58,6 +61,15 @@ def parse_args(argv=None):
                  help="finger targets this share past the pose, away from the open "
                       "hand (0-3; clipped to the servo ranges)")
   p.add_argument("--rise", type=float, default=0.15, help="m the wrist target rises")
+  p.add_argument("--rise-from-wrist", action="store_true",
+                 help="raise the wrist target from where the wrist stands, not from "
+                      "the pose's height (a hand the object stopped above the pose "
+                      "otherwise spends part of the rise unloading)")
+  p.add_argument("--trace", action="store_true",
+                 help="print each row's object position, wrist height and the hand "
+                      "bodies touching the object every 0.1 s (use with --names)")
+  p.add_argument("--names", nargs="*", default=[],
+                 help="only these bank rows, by name (mug_0000#1)")
   p.add_argument("--lifted", type=float, default=0.05,
                  help="m the object must rise to count as lifted")
   p.add_argument("--settle", type=float, default=0.5,
@@ -120,6 +132,23 @@ def touching_tips(m: mujoco.MjModel, d: mujoco.MjData, tip_bodies: np.ndarray,
   return touch
 
 
+def trace_line(m: mujoco.MjModel, d: mujoco.MjData, idx, obj_q: int, z_ctrl: int,
+               phase: str, t: float) -> str:
+  """One `--trace` line: object position, wrist height (target, actual), the
+  hand bodies touching the object."""
+  obj = d.qpos[obj_q:obj_q + 3]
+  bodies = set()
+  for c in d.contact[:d.ncon]:
+    b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+    if idx.object_body in (b1, b2):
+      other = b2 if b1 == idx.object_body else b1
+      if other != 0:  # the world body is the table
+        bodies.add(m.body(other).name)
+  return (f"  {phase:7s} {t:4.1f} s  object ({obj[0]:+.3f}, {obj[1]:+.3f}, {obj[2]:.3f}) m  "
+          f"wrist z {d.ctrl[z_ctrl]:.3f} target / {d.qpos[idx.wrist_qpos[2]]:.3f}  "
+          f"touching: {', '.join(sorted(bodies)) or '-'}")
+
+
 def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   """One open-loop grasp of bank row `row` from reset state `state` (one world)."""
   idx = env.index
@@ -150,12 +179,16 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   n_desc, n_close, n_lift = (max(1, int(round(s / dt))) for s in a.seconds)
   z_ctrl = idx.wrist_ctrl[2]
 
-  def run(n, update):
+  trace_every = max(1, int(round(0.1 / dt)))
+
+  def run(n, update, phase):
     for i in range(n):
       update((i + 1) / n)
       mujoco.mj_step(m, d)
       if not np.all(np.isfinite(d.qpos)):
         return False
+      if a.trace and (i + 1) % trace_every == 0:
+        print(trace_line(m, d, idx, obj_q, z_ctrl, phase, (i + 1) * dt), flush=True)
     return True
 
   def descend(u):
@@ -165,8 +198,10 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   def close(u):
     d.ctrl[idx.finger_ctrl] = open_ + u * (squeezed - open_)
 
+  lift_from = [wrist_goal[2]]
+
   def rise(u):
-    d.ctrl[z_ctrl] = min(hi[z_ctrl], wrist_goal[2] + u * a.rise)
+    d.ctrl[z_ctrl] = min(hi[z_ctrl], lift_from[0] + u * a.rise)
 
   def touch_and_sad():
     # the env's SAD (rewards.success_affordance_distance), touching taken
@@ -179,17 +214,25 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
     return int(touch.sum()), 100 * float(rewards.success_affordance_distance(region, touch))
 
   not_finite = {"row": row, "finite": False, "lifted": False, "rise_m": None, "sad_cm": None}
-  if not (run(n_desc, descend) and run(n_close, close)):
+  if not (run(n_desc, descend, "descend") and run(n_close, close, "close")):
     return not_finite
   touching_closed, sad_closed = touch_and_sad()
-  if not run(n_lift, rise):
+  # A hand stopped above its pose by the object (palm or phalanges on it)
+  # would spend part of the rise unloading; it rises from where it stands.
+  wrist_z = float(d.qpos[idx.wrist_qpos[2]])
+  stalled_cm = 100 * (wrist_z - wrist_goal[2])
+  lift_from[0] = wrist_z if a.rise_from_wrist else wrist_goal[2]
+  # moved on the table by the descending and closing hand (knocked away)
+  pushed_cm = 100 * float(np.linalg.norm(d.qpos[obj_q:obj_q + 2] - obj0[:2]))
+  if not run(n_lift, rise, "lift"):
     return not_finite
   z_end = float(d.qpos[obj_q + 2])
   touching, sad = touch_and_sad()
   return {"row": row, "finite": True, "rise_m": z_end - float(obj0[2]),
           "lifted": bool(z_end - float(obj0[2]) >= a.lifted),
           "touching_closed": touching_closed, "sad_closed_cm": sad_closed,
-          "touching": touching, "sad_cm": sad}
+          "touching": touching, "sad_cm": sad, "stalled_cm": stalled_cm,
+          "pushed_cm": pushed_cm}
 
 
 def thumb_opposition(targets: np.ndarray, points: np.ndarray, normals: np.ndarray,
@@ -240,6 +283,10 @@ def _opposed(r: dict) -> bool:
   return r.get("opposition") is not None and r["opposition"] > 0.5
 
 
+def _pushed(r: dict) -> bool:
+  return (r.get("pushed_cm") or 0.0) >= 2.0
+
+
 def overall(results: list[dict]) -> dict:
   """The figures over all rows, and the lift rate with and without a pinch."""
   closed = [r["sad_closed_cm"] for r in results if r.get("sad_closed_cm") is not None]
@@ -251,6 +298,14 @@ def overall(results: list[dict]) -> dict:
           "closed_on_object_pct": pct([r.get("touching_closed", 0) >= 2 for r in results]),
           "median_sad_closed_cm": float(np.median(closed)) if closed else None,
           "thumb_opposed_pct": pct([_opposed(r) for r in results]),
+          # the hand stopped 1 cm or more above the pose's height by the object
+          "stalled_pct": pct([(r.get("stalled_cm") or 0.0) >= 1.0 for r in results]),
+          # moved 2 cm or more across the table before the lift: knocked away
+          "pushed_pct": pct([_pushed(r) for r in results]),
+          # ended 3 cm or more below where it settled: knocked over or off the table
+          "fell_pct": pct([r["finite"] and r["rise_m"] <= -0.03 for r in results]),
+          "lifted_pct_pushed": pct([r["lifted"] for r in results if _pushed(r)]),
+          "lifted_pct_not_pushed": pct([r["lifted"] for r in results if not _pushed(r)]),
           "lifted_pct_opposed": pct(pinch), "rows_opposed": len(pinch),
           "lifted_pct_not_opposed": pct(other), "rows_not_opposed": len(other)}
 
@@ -292,6 +347,15 @@ def markdown(table: dict, total: dict, a) -> str:
            f"{f(total['lifted_pct'])} %: {f(total['lifted_pct_opposed'])} % of the "
            f"{total['rows_opposed']} opposed rows, {f(total['lifted_pct_not_opposed'])} % "
            f"of the other {total['rows_not_opposed']}.", "",
+           f"Before the lift the object stopped the descending hand 1 cm or more "
+           f"above the pose in {f(total['stalled_pct'])} % of rows, and the hand "
+           f"pushed it 2 cm or more across the table in {f(total['pushed_pct'])} % "
+           f"(the object ended 3 cm or more below where it settled, knocked "
+           f"over or off the table, in {f(total['fell_pct'])} %). Lifted: "
+           f"{f(total['lifted_pct_pushed'])} % of the pushed rows, "
+           f"{f(total['lifted_pct_not_pushed'])} % of the others; "
+           f"the lift starts from "
+           f"{'where the wrist stands' if a.rise_from_wrist else 'the pose height'}.", "",
            "| category:part | rows | thumb opposed % | >= 2 fingertips on it, closed % "
            "| lifted % | lifted with SAD < 4 cm % | median SAD of lifts (cm) |",
            "|---|---|---|---|---|---|---|"]
@@ -313,6 +377,12 @@ def main(argv=None) -> int:
   parts = [p or "?" for p in object_bank.row_parts(
       a.run_dir / "contact", env.bank.object_index, env.bank.intent_index)]
   rows = select_rows(cats, parts, a.categories, a.parts, a.per_group)
+  if a.names:
+    unknown = sorted(set(a.names) - set(names))
+    if unknown:
+      print(f"pseudo_pose_lift: no rows named {unknown} in {a.run_dir}", file=sys.stderr)
+      return 2
+    rows = [r for r in range(len(names)) if names[r] in a.names]
   if not rows:
     print(f"pseudo_pose_lift: no rows of categories {a.categories or 'all'} and "
           f"parts {a.parts or 'all'} in {a.run_dir}", file=sys.stderr)

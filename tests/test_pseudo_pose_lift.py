@@ -40,11 +40,12 @@ def test_actuator_lengths_are_the_joint_and_tendon_positions():
 
 def test_summarise_counts_lifts_and_lifts_on_the_part():
   rows = [{"row": 1, "finite": True, "lifted": True, "sad_cm": 1.0, "touching_closed": 3,
-           "opposition": 0.9},
+           "opposition": 0.9, "rise_m": 0.12, "stalled_cm": 0.2, "pushed_cm": 0.5},
           {"row": 3, "finite": True, "lifted": True, "sad_cm": 6.0, "touching_closed": 1,
-           "opposition": None},
-          {"row": 0, "finite": True, "lifted": False, "sad_cm": 9.0, "touching_closed": 2},
-          {"row": 4, "finite": False, "lifted": False, "sad_cm": None}]
+           "opposition": None, "rise_m": 0.08, "stalled_cm": 4.0, "pushed_cm": 2.5},
+          {"row": 0, "finite": True, "lifted": False, "sad_cm": 9.0, "touching_closed": 2,
+           "rise_m": -0.12, "stalled_cm": 0.0, "pushed_cm": 18.0},
+          {"row": 4, "finite": False, "lifted": False, "sad_cm": None, "rise_m": None}]
   table = ppl.summarise(rows, CATS, PARTS)
   assert table["mug:handle"] == {"rows": 2, "lifted": 2, "lifted_pct": 100.0,
                                  "lifted_on_part_pct": 50.0,
@@ -60,10 +61,16 @@ def test_summarise_counts_lifts_and_lifts_on_the_part():
   assert (total["lifted_pct_opposed"], total["rows_opposed"]) == (100.0, 1)
   assert total["lifted_pct_not_opposed"] == pytest.approx(100.0 / 3)
   assert total["median_sad_closed_cm"] is None  # no row recorded it
+  # stopped 1 cm above the pose; pushed 2 cm across; ended 3 cm below (the
+  # non-finite row counts as none of them)
+  assert (total["stalled_pct"], total["pushed_pct"], total["fell_pct"]) == (25.0, 50.0, 25.0)
   md = ppl.markdown(table, total, ppl.parse_args([str(_PATH.parent), "/tmp/unused"]))
   assert "| mug:handle | 2 | 50 | 50 | 100 | 50 | 3.5 |" in md
   assert "| kettle:handle | 1 | 0 | 0 | 0 | 0 | - |" in md
   assert "All 4 rows: thumb opposed 25.0 %" in md
+  assert "above the pose in 25.0 % of rows" in md and "table in 50.0 %" in md
+  assert "Lifted: 50.0 % of the pushed rows, 50.0 % of the others" in md
+  assert "the lift starts from the pose height" in md
 
 
 def test_thumb_opposition_tells_a_pinch_from_a_spread_and_a_push():

@@ -23,8 +23,9 @@ help:
 	@echo "make test     # unit tests"
 	@echo "make objects render contact ik   # one stage (cached)"
 	@echo "make bench    # all benchmarks (bench-objects bench-render bench-contact bench-ik bench-env bench-train)"
-	@echo "make report   # docs/results/train.json + docs/benchmarks/train.md from RUN_DIR's logs"
+	@echo "make report   # RUN_DIR/report/train.{json,md} from RUN_DIR's logs (ARGS=\"--out-json docs/results/train.json --out-md docs/benchmarks/train.md\" publishes)"
 	@echo "make ablate   # the paper's ablation table"
+	@echo "make clean    # deletes runs/ (every run folder) and .pytest_cache"
 
 # warp: MuJoCo Warp runs on the CPU too, so the tests check impl="warp" against
 # MuJoCo C (tests/test_envs_warp.py), the path every GPU run takes.

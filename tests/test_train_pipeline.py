@@ -286,6 +286,25 @@ def test_report_reads_a_run_and_writes_the_results_schema(tmp_path):
   saved = io.read_json(out_json)
   assert "bench" in saved and "stale" not in saved
   assert "| test_seen | 95.0 |" in (tmp_path / "train.md").read_text()
+  # republished onto a page with hand-written sections: those stay, the
+  # generated head and the generated section are replaced
+  page = tmp_path / "page.md"
+  page.write_text("# Training\n\nold head | test_seen | 1.0 |\n\n## Evidence\n\nkept text\n"
+                  "\n## PPO throughput (train/bench.py)\n\nold bench\n\n## Later\n\nalso kept\n")
+  report.write(run, out_json, page)
+  text = page.read_text()
+  assert "| test_seen | 95.0 |" in text and "old head" not in text
+  assert "kept text" in text and "also kept" in text and "old bench" not in text
+  assert text.index("## Evidence") < text.index("## PPO throughput") < text.index("## Later")
+  assert text.count("## PPO throughput") == 1
+
+
+def test_merge_markdown_appends_new_generated_sections():
+  from second_grasp_jax.train import report
+  merged = report.merge_markdown("# T\n\nnew\n\n## Ablation\n\ntable\n",
+                                 "# T\n\nold\n\n## Notes\n\nmine\n")
+  assert merged == "# T\n\nnew\n\n## Notes\n\nmine\n## Ablation\n\ntable\n"
+  assert report.merge_markdown("# T\n", "") == "# T\n"
 
 
 def test_time_budget_reruns_training_but_keeps_its_checkpoints():
@@ -361,3 +380,11 @@ def test_eval_diagnosis_keys_set_size_mass_and_categories(monkeypatch, tmp_path)
   bad = config.load("cpu-smoke", ["eval.categories=('teapot',)"])
   with pytest.raises(ValueError, match="teapot"):
     envio.eval_env(bad, dirs)
+
+
+def test_a_gpu_sized_preset_on_the_cpu_warns():
+  gpu, smoke = config.load("gpu"), config.load("cpu-smoke")
+  warning = pipeline._gpu_preset_on_cpu_warning(gpu, "cpu")  # pylint: disable=protected-access
+  assert warning and "8192 envs (config gpu)" in warning and "docs/gpu.md" in warning
+  assert pipeline._gpu_preset_on_cpu_warning(gpu, "gpu") is None  # pylint: disable=protected-access
+  assert pipeline._gpu_preset_on_cpu_warning(smoke, "cpu") is None  # pylint: disable=protected-access

@@ -88,12 +88,12 @@ def main(argv=None) -> int:
   old = io.read_json(out) if out.exists() else {}
   io.write_json(out, {**old, "bench": bench})
   from second_grasp_jax.train import report
+  # the page's other sections (hand-written evidence) are kept
   if old.get("run_dir"):
     summary = {k: v for k, v in old.items() if k != "bench"}
-    io.write_text(args.out_md, report.markdown(summary, bench))
+    report.write_markdown(args.out_md, report.markdown(summary, bench))
   else:
-    md = report.markdown_bench_only(bench)
-    io.write_text(args.out_md, md)
+    report.write_markdown(args.out_md, report.markdown_bench_only(bench))
   return 0
 
 

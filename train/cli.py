@@ -111,7 +111,8 @@ def register(subparsers) -> None:
       "train, test_seen and test_unseen splits; writes <run-dir>/eval/eval.json, "
       "eval.md and videos/. With --objects DIR, the meshes of DIR are imported, "
       "rendered, given contact maps and pseudo poses, and evaluated instead "
-      "(into <run-dir>/user/<name>/).")
+      "(into <run-dir>/user/<name>-<hash8>/; with --policy, into eval_policy-<hash8>/ "
+      "beside eval/).")
   _common(p)
   p.add_argument("--objects", default=None, metavar="DIR",
                  help="a folder of user meshes (OBJ/STL/PLY/GLB/GLTF) to evaluate")

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import pathlib
+import sys
 import time
 from typing import Any, Callable, Mapping, Sequence
 
@@ -243,8 +244,21 @@ def _ik(ctx: Context) -> None:
                      cfg=cfg, objects_dir=ctx.dirs["objects"])
 
 
+def _gpu_preset_on_cpu_warning(cfg: cfglib.ConfigDict, backend: str) -> str | None:
+  """A warning when a preset sized for a GPU is about to train on the CPU."""
+  if backend != "cpu" or int(cfg.ppo.num_envs) < 1024:
+    return None
+  return (f"warning: {int(cfg.ppo.num_envs)} envs (config {cfg.get('name', '?')}) are "
+          "sized for a GPU, and jax has only its CPU backend here. Install a CUDA "
+          "jax into .venv (docs/gpu.md) or use --config cpu-smoke.")
+
+
 def _train(ctx: Context) -> None:
+  import jax
   from second_grasp_jax.train import envio, ppo
+  warning = _gpu_preset_on_cpu_warning(ctx.cfg, jax.default_backend())
+  if warning:
+    print(warning, file=sys.stderr, flush=True)
   env = envio.make_env(ctx.cfg, ctx.dirs, "train")
   ppo.train(env, ctx.cfg, ctx.dirs["train"], wrap_env_fn=envio.wrap_fn(),
             resume=ctx.resume,

@@ -1,6 +1,8 @@
-"""Training results of a run folder -> docs/results/train.json + docs/benchmarks/train.md.
+"""Training results of a run folder -> RUN_DIR/report/train.{json,md}.
 
-    python -m second_grasp_jax.train.report runs/gpu
+    python -m second_grasp_jax.train.report runs/gpu           # runs/gpu/report/
+    python -m second_grasp_jax.train.report runs/gpu --out-json docs/results/train.json \
+        --out-md docs/benchmarks/train.md                      # publish the run
 
 Reads `train/metrics.jsonl` (the training curve: wall time, env steps, the
 training success rate), `train/policy/policy.json` (device, steps) and
@@ -15,7 +17,9 @@ summed over resumed segments) until the training-episode success rate (the
 env's 20-step rule) first reaches 90 / 95 %; null when it never did.
 The JSON's `bench` key (train/bench.py's) is kept; every other key is
 rewritten for this run, so hand-added ones (the `evaluations` list of earlier
-budgets, `minutes_to_gsr_note`) are the writer's to add again.
+budgets, `minutes_to_gsr_note`) are the writer's to add again (they are named
+on stderr). On an existing Markdown page only the generated head and sections
+are replaced; its other `## ` sections stay (`merge_markdown`).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import argparse
 import math
 import pathlib
 import statistics
+import sys
 from typing import Any
 
 from second_grasp_jax import io
@@ -150,28 +155,87 @@ def markdown_bench_only(bench: dict[str, Any]) -> str:
                    + _bench_lines(bench)) + "\n"
 
 
+def _sections(text: str) -> tuple[str, list[tuple[str, str]]]:
+  """(the text before the first `## ` heading, [(heading line, section text)])."""
+  head, sections, heading, body = [], [], None, []
+  for line in text.splitlines(keepends=True):
+    if line.startswith("## "):
+      if heading is not None:
+        sections.append((heading, "".join(body)))
+      heading, body = line.rstrip("\n"), [line]
+    elif heading is None:
+      head.append(line)
+    else:
+      body.append(line)
+  if heading is not None:
+    sections.append((heading, "".join(body)))
+  return "".join(head), sections
+
+
+def merge_markdown(generated: str, existing: str) -> str:
+  """`generated` with the existing page's other `## ` sections kept.
+
+  The generated head (title, run, tables) replaces the old head; a generated
+  section replaces the old one of the same heading in place; the old page's
+  other sections (hand-written evidence) stay, in their order, and generated
+  sections the page did not have go last.
+  """
+  new_head, new_sections = _sections(generated)
+  _, old_sections = _sections(existing)
+  new_by_heading = dict(new_sections)
+  out = [new_head]
+  for heading, body in old_sections:
+    out.append(new_by_heading.pop(heading, body))
+  out += [body for heading, body in new_sections if heading in new_by_heading]
+  return "".join(part if part.endswith("\n") else part + "\n" for part in out)
+
+
+def write_markdown(out_md: io.PathLike, generated: str) -> None:
+  """Writes `generated` to `out_md` atomically, keeping the page's other sections."""
+  out_md = pathlib.Path(out_md)
+  existing = out_md.read_text() if out_md.exists() else ""
+  io.write_text(out_md, merge_markdown(generated, existing))
+
+
 def write(run_dir: io.PathLike, out_json: io.PathLike, out_md: io.PathLike,
           note: str = "") -> dict:
+  """The run's summary to `out_json` (its `bench` key kept, any other old key
+  dropped and named on stderr) and `out_md` (`merge_markdown`)."""
   summary = summarize_run(run_dir)
   if note:
     summary["note"] = note
   out_json = pathlib.Path(out_json)
   old = io.read_json(out_json) if out_json.exists() else {}
+  dropped = sorted(k for k in old if k != "bench" and k not in summary)
+  if dropped:
+    # keys written by hand for an earlier run (its evaluations, notes) do not
+    # describe this one
+    print(f"report: {out_json}: dropping the earlier run's keys {dropped}",
+          file=sys.stderr)
   merged = {**{k: v for k, v in old.items() if k == "bench"}, **summary}
   io.write_json(out_json, merged)
-  io.write_text(out_md, markdown(summary, merged.get("bench")))
+  write_markdown(out_md, markdown(summary, merged.get("bench")))
   return merged
 
 
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("run_dir")
-  p.add_argument("--out-json", default="docs/results/train.json")
-  p.add_argument("--out-md", default="docs/benchmarks/train.md")
+  p.add_argument("--out-json", default=None,
+                 help="default RUN_DIR/report/train.json; docs/results/train.json "
+                      "publishes the run")
+  p.add_argument("--out-md", default=None,
+                 help="default RUN_DIR/report/train.md; on an existing page "
+                      "(docs/benchmarks/train.md) only the generated parts are "
+                      "replaced")
   p.add_argument("--note", default="", help="a sentence for the Markdown (e.g. "
                  "the measured `time make train`)")
   args = p.parse_args(argv)
-  out = write(args.run_dir, args.out_json, args.out_md, note=args.note)
+  report_dir = pathlib.Path(args.run_dir) / "report"
+  out_json = args.out_json or report_dir / "train.json"
+  out_md = args.out_md or report_dir / "train.md"
+  out = write(args.run_dir, out_json, out_md, note=args.note)
+  args.out_json = out_json
   print(io.read_json(args.out_json) if out else "")
   return 0
 

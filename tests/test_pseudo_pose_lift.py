@@ -1,6 +1,7 @@
 """scripts/pseudo_pose_lift.py: row selection, servo targets, the table."""
 import importlib.util
 import pathlib
+import types
 
 import mujoco
 import numpy as np
@@ -98,3 +99,24 @@ def test_a_missing_run_folder_is_named(tmp_path, capsys):
   with pytest.raises(SystemExit):
     ppl.parse_args([str(tmp_path / "nope"), str(tmp_path / "out")])
   assert "nope" in capsys.readouterr().err
+
+
+def test_trace_line_names_the_hand_bodies_touching_the_object():
+  """A box resting on the floor (the world body: the table) and a finger pad
+  pressed on it: only the pad is listed."""
+  m = mujoco.MjModel.from_xml_string("""
+  <mujoco><worldbody><geom type="plane" size="1 1 .1"/>
+    <body name="wrist"><joint name="z" type="slide" axis="0 0 1"/>
+      <body name="rh_ffdistal" pos="0 0 .095"><geom size=".01"/></body></body>
+    <body name="object" pos="0 0 .05"><freejoint/><geom type="box" size=".05 .05 .05"/></body>
+  </worldbody><actuator><position joint="z" kp="10"/></actuator></mujoco>""")
+  d = mujoco.MjData(m)
+  mujoco.mj_forward(m, d)
+  idx = types.SimpleNamespace(object_body=m.body("object").id, wrist_qpos=np.array([0, 0, 0]))
+  obj_q = int(m.jnt_qposadr[m.body_jntadr[idx.object_body]])
+  line = ppl.trace_line(m, d, idx, obj_q, 0, "close", 0.3)
+  assert line.startswith("  close    0.3 s  object (+0.000, +0.000, 0.050) m")
+  assert line.endswith("touching: rh_ffdistal")
+  d.qpos[0] = 0.2  # the pad lifted clear
+  mujoco.mj_forward(m, d)
+  assert ppl.trace_line(m, d, idx, obj_q, 0, "lift", 1.0).endswith("touching: -")

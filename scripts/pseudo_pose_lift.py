@@ -198,11 +198,6 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   def close(u):
     d.ctrl[idx.finger_ctrl] = open_ + u * (squeezed - open_)
 
-  lift_from = [wrist_goal[2]]
-
-  def rise(u):
-    d.ctrl[z_ctrl] = min(hi[z_ctrl], lift_from[0] + u * a.rise)
-
   def touch_and_sad():
     # the env's SAD (rewards.success_affordance_distance), touching taken
     # from C's contacts of the fingertips' bodies with the object
@@ -217,11 +212,15 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   if not (run(n_desc, descend, "descend") and run(n_close, close, "close")):
     return not_finite
   touching_closed, sad_closed = touch_and_sad()
-  # A hand stopped above its pose by the object (palm or phalanges on it)
-  # would spend part of the rise unloading; it rises from where it stands.
+  # The object (palm or phalanges on it) can stop the hand above its pose;
+  # rising from the pose's height, such a hand first unloads.
   wrist_z = float(d.qpos[idx.wrist_qpos[2]])
   stalled_cm = 100 * (wrist_z - wrist_goal[2])
-  lift_from[0] = wrist_z if a.rise_from_wrist else wrist_goal[2]
+  lift_from = wrist_z if a.rise_from_wrist else wrist_goal[2]
+
+  def rise(u):
+    d.ctrl[z_ctrl] = min(hi[z_ctrl], lift_from + u * a.rise)
+
   # moved on the table by the descending and closing hand (knocked away)
   pushed_cm = 100 * float(np.linalg.norm(d.qpos[obj_q:obj_q + 2] - obj0[:2]))
   if not run(n_lift, rise, "lift"):
@@ -376,13 +375,14 @@ def main(argv=None) -> int:
   cats = [manifest[int(o)].category for o in np.asarray(env.bank.object_index)]
   parts = [p or "?" for p in object_bank.row_parts(
       a.run_dir / "contact", env.bank.object_index, env.bank.intent_index)]
-  rows = select_rows(cats, parts, a.categories, a.parts, a.per_group)
   if a.names:
     unknown = sorted(set(a.names) - set(names))
     if unknown:
       print(f"pseudo_pose_lift: no rows named {unknown} in {a.run_dir}", file=sys.stderr)
       return 2
     rows = [r for r in range(len(names)) if names[r] in a.names]
+  else:
+    rows = select_rows(cats, parts, a.categories, a.parts, a.per_group)
   if not rows:
     print(f"pseudo_pose_lift: no rows of categories {a.categories or 'all'} and "
           f"parts {a.parts or 'all'} in {a.run_dir}", file=sys.stderr)

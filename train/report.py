@@ -234,9 +234,8 @@ def main(argv=None) -> int:
   report_dir = pathlib.Path(args.run_dir) / "report"
   out_json = args.out_json or report_dir / "train.json"
   out_md = args.out_md or report_dir / "train.md"
-  out = write(args.run_dir, out_json, out_md, note=args.note)
-  args.out_json = out_json
-  print(io.read_json(args.out_json) if out else "")
+  write(args.run_dir, out_json, out_md, note=args.note)
+  print(io.read_json(out_json))
   return 0
 
 

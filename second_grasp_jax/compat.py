@@ -4,7 +4,18 @@ brax 0.14.2 calls `jax.device_put_replicated`, which jax 0.10 removed. `install(
 defines it (stack the leaves along a new leading device axis, then shard that axis
 over the given devices) when it is absent. Call it before `brax.training` runs;
 `second_grasp_jax.train.ppo` and the env wrappers do.
+
+`install_serial_episode_logging()`: with several devices, brax 0.14.2's PPO step
+calls its episode-metrics logger through `jax.debug.callback` once per device,
+and jax runs those calls concurrently. Both see the step count past the logging
+threshold, so every log came twice at the same step, the second with a
+steps-per-second over a near-zero interval (2 forced CPU devices: 150,510
+against 4). A lock makes the calls one at a time, so each log counts every
+device's steps once. `train.ppo` installs it.
 """
+
+import functools
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -32,6 +43,25 @@ def install() -> None:
   """Defines missing JAX APIs that pinned dependencies still call. Idempotent."""
   if not hasattr(jax, "device_put_replicated"):
     jax.device_put_replicated = _device_put_replicated
+
+
+def install_serial_episode_logging() -> None:
+  """Serialises brax's `EpisodeMetricsLogger.update_episode_metrics` (see the
+  module docstring). Idempotent."""
+  from brax.training import logger  # pylint: disable=import-outside-toplevel
+  cls = logger.EpisodeMetricsLogger
+  if getattr(cls.update_episode_metrics, "_second_grasp_serial", False):
+    return
+  update = cls.update_episode_metrics
+  lock = threading.Lock()
+
+  @functools.wraps(update)
+  def serial_update(self, *args, **kwargs):
+    with lock:
+      return update(self, *args, **kwargs)
+
+  serial_update._second_grasp_serial = True  # pylint: disable=protected-access
+  cls.update_episode_metrics = serial_update
 
 
 def install_legacy_clip() -> None:

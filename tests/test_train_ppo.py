@@ -313,3 +313,55 @@ def test_time_budget_stops_at_a_checkpoint_and_exports_it(tmp_path):
   for a, b in zip(jax.tree_util.tree_leaves(result.params),
                   jax.tree_util.tree_leaves(again.params)):
     np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+_TWO_DEVICE_RUN = """
+import json, pathlib, sys
+sys.path.insert(0, {tests!r})
+import jax
+from train_standin import StandInGraspEnv
+from second_grasp_jax.train import config, ppo
+out = pathlib.Path({out!r})
+overrides = {overrides!r}
+try:
+  ppo.train(StandInGraspEnv(), config.load("cpu-smoke", overrides + ["ppo.num_envs=1"]),
+            out / "odd", fingerprint="fp")
+  odd_error = None
+except ValueError as e:
+  odd_error = str(e)
+result = ppo.train(StandInGraspEnv(), config.load("cpu-smoke", overrides), out / "run",
+                   fingerprint="fp")
+print(json.dumps({{"devices": jax.local_device_count(), "num_steps": result.num_steps,
+                  "odd_error": odd_error}}))
+"""
+
+
+def test_two_devices_train_export_and_log_each_step_once(tmp_path):
+  """Brax pmaps over every local device (2 forced CPU devices here). Its episode
+  logger is called once per device, concurrently; without compat's lock each log
+  came twice at one step, the second with a bogus steps/s."""
+  import json
+  import subprocess
+  code = _TWO_DEVICE_RUN.format(tests=os.path.dirname(__file__), out=str(tmp_path),
+                                overrides=OVERRIDES)
+  env = dict(os.environ, JAX_PLATFORMS="cpu",
+             XLA_FLAGS="--xla_force_host_platform_device_count=2")
+  res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env=env, timeout=600)
+  assert res.returncode == 0, res.stderr[-3000:]
+  summary = json.loads(res.stdout.strip().splitlines()[-1])
+  assert summary["devices"] == 2
+  assert "ppo.num_envs=1 must be divisible by the 2 local devices" in summary["odd_error"]
+  cfg = config.load("cpu-smoke", OVERRIDES)
+  assert summary["num_steps"] == cfg.ppo.num_timesteps
+  rows = [json.loads(line) for line in
+          (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+  episode_steps = [r["step"] for r in rows if "episode/sps" in r]
+  assert len(episode_steps) >= 3
+  assert episode_steps == sorted(set(episode_steps))  # each step logged once
+  assert episode_steps[-1] == cfg.ppo.num_timesteps
+  meta = json.loads((tmp_path / "run" / "policy" / "policy.json").read_text())
+  assert meta["num_devices"] == 2
+  act = policy_lib.load_policy(tmp_path / "run" / "policy")
+  obs = np.zeros(meta["obs_size"], np.float32)
+  assert np.all(np.isfinite(np.asarray(act(obs))))

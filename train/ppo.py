@@ -43,6 +43,7 @@ from second_grasp_jax.progress import warn
 from second_grasp_jax.train import checkpoint
 
 compat.install()  # jax.device_put_replicated, with the sharding pmap outputs have
+compat.install_serial_episode_logging()  # one log per step with several devices
 
 from brax.training.acme import running_statistics  # noqa: E402
 from brax.training.acme import specs  # noqa: E402

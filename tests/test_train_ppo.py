@@ -365,3 +365,59 @@ def test_two_devices_train_export_and_log_each_step_once(tmp_path):
   act = policy_lib.load_policy(tmp_path / "run" / "policy")
   obs = np.zeros(meta["obs_size"], np.float32)
   assert np.all(np.isfinite(np.asarray(act(obs))))
+
+
+_KILLABLE_RUN = """
+import json, pathlib, sys, time
+sys.path.insert(0, {tests!r})
+from train_standin import StandInGraspEnv
+from second_grasp_jax.train import config, ppo
+cfg = config.load("cpu-smoke", {overrides!r})
+# A pause after each checkpoint gives the parent time to SIGKILL mid-run.
+result = ppo.train(StandInGraspEnv(), cfg, pathlib.Path({out!r}), fingerprint="fp",
+                   on_checkpoint=lambda step: time.sleep({pause}))
+print(json.dumps({{"num_steps": result.num_steps}}))
+"""
+
+
+def test_sigkill_mid_run_resumes_from_the_newest_checkpoint(tmp_path):
+  """A real SIGKILL (not an exception) between checkpoints: the rerun resumes
+  from the newest complete checkpoint and finishes the planned steps."""
+  import json
+  import re
+  import signal
+  import subprocess
+  import time
+  overrides = [o for o in OVERRIDES if not o.startswith(("ppo.num_timesteps",
+                                                          "train.num_checkpoints"))]
+  overrides += ["ppo.num_timesteps=3072", "train.num_checkpoints=6"]
+  cfg = config.load("cpu-smoke", overrides)
+  steps_per_epoch, n_epochs = ppo.epoch_plan(cfg)
+
+  def script(pause):
+    return _KILLABLE_RUN.format(tests=os.path.dirname(__file__), out=str(tmp_path),
+                                overrides=overrides, pause=pause)
+
+  env = dict(os.environ, JAX_PLATFORMS="cpu")
+  child = subprocess.Popen([sys.executable, "-c", script(0.5)], env=env,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+  deadline = time.time() + 300
+  while len(checkpoint.list_steps(tmp_path / "checkpoints")) < 2:
+    assert child.poll() is None, child.communicate()[1][-3000:]
+    assert time.time() < deadline, "no second checkpoint within 300 s"
+    time.sleep(0.05)
+  child.send_signal(signal.SIGKILL)
+  child.communicate()
+  assert child.returncode == -signal.SIGKILL
+  at_kill = checkpoint.list_steps(tmp_path / "checkpoints")[-1]
+  assert steps_per_epoch * 2 <= at_kill < steps_per_epoch * n_epochs
+
+  res = subprocess.run([sys.executable, "-c", script(0.0)], env=env,
+                       capture_output=True, text=True, timeout=600)
+  assert res.returncode == 0, res.stderr[-3000:]
+  resumed = re.search(r"resuming from step_\d+\.npz \(step (\d+)\)", res.stdout)
+  assert resumed and int(resumed.group(1)) == at_kill
+  assert json.loads(res.stdout.strip().splitlines()[-1])["num_steps"] == cfg.ppo.num_timesteps
+  steps = [json.loads(line)["step"] for line in
+           (tmp_path / "metrics.jsonl").read_text().splitlines()]
+  assert steps == sorted(steps) and steps[-1] == cfg.ppo.num_timesteps

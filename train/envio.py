@@ -136,7 +136,8 @@ def obs_layout(env) -> dict[str, Any]:
 
 
 def index_names(dirs: Mapping[str, pathlib.Path]) -> dict[str, dict]:
-  """{"categories": {object index: category}, "intents": {(o, k): part}}."""
+  """{"categories": {object index: category}, "ids": {object index: object id},
+  "intents": {(o, k): part}}."""
   from second_grasp_jax import objects
   records = objects.load_manifest(dirs["objects"]).objects
   categories = {i: r.category for i, r in enumerate(records)}
@@ -151,4 +152,5 @@ def index_names(dirs: Mapping[str, pathlib.Path]) -> dict[str, dict]:
       k = row.get("intent_index", counters.get(o, 0))
       counters[o] = k + 1
       intents[(int(o), int(k))] = str(row.get("part", f"intent{k}"))
-  return {"categories": categories, "intents": intents}
+  return {"categories": categories, "ids": {i: r.id for i, r in enumerate(records)},
+          "intents": intents}

@@ -14,6 +14,24 @@ def _config(config_arg: str, run_dir: pathlib.Path, overrides):
   return config.load(str(saved) if saved.exists() else config_arg, overrides)
 
 
+def without_training_start(cfg):
+  """`cfg` with `train.init_from` cleared. Evaluation never trains, and an
+  exported policy's config names the checkpoint its run started from as a path
+  on the machine that trained it; the stage fingerprints (computed for user
+  meshes) would otherwise fail to find it."""
+  from second_grasp_jax import config as cfglib
+  if not cfg.train.init_from:
+    return cfg
+  return cfglib.apply_overrides(cfg, {"train.init_from": ""})
+
+
+def name_uncategorised(categories: dict[int, str], ids: dict[int, str]) -> dict[int, str]:
+  """Each "unknown" category (a mesh of a plain user folder) replaced by its
+  object's id, so the per-category tables of a user-mesh evaluation list each
+  mesh; DexGraspNet categories are kept."""
+  return {i: ids[i] if c == "unknown" else c for i, c in categories.items()}
+
+
 def cpu_impl_overrides(cfg, backend: str) -> tuple[str, ...]:
   """`cfg.env.overrides` with impl=warp swapped for impl=c (MuJoCo's C engine,
   the reference physics; faster than MJX's jax impl on a CPU) on a CPU backend,
@@ -51,6 +69,7 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
   else:
     from second_grasp_jax.train import config
     cfg = config.load(str(policy_dir / "policy.json"), overrides)
+  cfg = without_training_start(cfg)
   swapped = cpu_impl_overrides(cfg, jax.default_backend())
   if swapped != tuple(cfg.env.overrides) and not cfg.eval.impl:
     print("eval: the policy was trained under impl=warp (MuJoCo Warp, slow on a "
@@ -73,6 +92,8 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
   if policy is not None:  # beside the folder's own eval/, never over it
     out_dir = out_dir.with_name(f"eval_policy-{policy_tag(policy_dir)}")
   names = envio.index_names(dirs)
+  if objects_dir is not None:
+    names["categories"] = name_uncategorised(names["categories"], names["ids"])
   report = evaluate.evaluate(policy_dir, envio.eval_env(cfg, dirs), cfg, out_dir,
                              categories=names["categories"], intents=names["intents"],
                              splits=splits, render_fn=video.render_rollout)

@@ -223,6 +223,19 @@ def test_user_meshes_without_a_category_are_reported_by_name():
   ) == {0: "carton", 1: "mug", 2: "rod"}
 
 
+def test_the_env_follows_the_hand_unless_named():
+  from second_grasp_jax.train import envio
+  assert envio.env_name(config.load("cpu-smoke")) == "ShadowLift"
+  assert envio.env_name(config.load("cpu-smoke", ["hand=allegro"])) == "AllegroLift"
+  assert envio.env_name(config.load("cpu-smoke", ["hand=leap"])) == "LeapLift"
+  with pytest.raises(ValueError, match="not the env of hand=allegro"):
+    envio.env_name(config.load("cpu-smoke", ["hand=allegro", "env.name=ShadowLift"]))
+  # "" and the hand's own env name are one train stage (older runs named it)
+  named = config.load("cpu-smoke", ["env.name=ShadowLift"])
+  assert pipeline.fingerprints(named)["train"] == pipeline.fingerprints(
+      config.load("cpu-smoke"))["train"]
+
+
 def test_a_warp_policy_evaluates_under_c_on_the_cpu_only():
   from second_grasp_jax.train import evaluate_cli
   cfg = config.load("gpu")

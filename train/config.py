@@ -71,7 +71,9 @@ def _base() -> dict[str, Any]:
       "contact": _stage_default("contact"),
       "ik": _stage_default("ik"),
       "env": {
-          "name": "ShadowLift",  # envs.load name; the hand follows `hand`
+          # envs.load name; "": the env of `hand` (ShadowLift, AllegroLift,
+          # LeapLift), so `--set hand=allegro` alone trains the Allegro hand.
+          "name": "",
           # Extra dotted overrides of the env's own config, "key=value" strings.
           "overrides": (),
       },

@@ -21,11 +21,19 @@ HAND_ENVS = {"shadow": "ShadowLift", "allegro": "AllegroLift", "leap": "LeapLift
 
 
 def env_name(cfg: cfglib.ConfigDict) -> str:
-  if cfg.env.name:
-    return cfg.env.name
+  """`env.name`, or the env of `cfg.hand` when it is empty.
+
+  Raises:
+    ValueError: for a hand without an env, or an `env.name` of another hand's
+      env (its pseudo poses, from ik/<hand>/, would not fit it).
+  """
   if cfg.hand not in HAND_ENVS:
     raise ValueError(f"hand {cfg.hand!r} has no env; hands: {sorted(HAND_ENVS)}")
-  return HAND_ENVS[cfg.hand]
+  name = cfg.env.name or HAND_ENVS[cfg.hand]
+  if name in HAND_ENVS.values() and name != HAND_ENVS[cfg.hand]:
+    raise ValueError(f"env.name={name} is not the env of hand={cfg.hand} "
+                     f"({HAND_ENVS[cfg.hand]}); leave env.name empty to follow hand")
+  return name
 
 
 def env_overrides(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]

@@ -87,7 +87,12 @@ def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   if stage == "ik":
     return {"hand": cfg.hand, "ik": cfg.ik.to_dict()}
   if stage == "train":
-    return {k: cfg[k].to_dict() for k in ("env", "guidance", "ppo", "network")} | {
+    from second_grasp_jax.train import envio
+    inputs = {k: cfg[k].to_dict() for k in ("env", "guidance", "ppo", "network")}
+    # The env by its resolved name: "" and the hand's own name are one env, and
+    # runs made when the default was "ShadowLift" keep their fingerprints.
+    inputs["env"]["name"] = envio.env_name(cfg)
+    return inputs | {
         "seed": cfg.seed, "hand": cfg.hand,
         "train": _train_inputs(cfg)}
   if stage == "eval":

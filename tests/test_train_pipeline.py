@@ -236,6 +236,21 @@ def test_the_env_follows_the_hand_unless_named():
       config.load("cpu-smoke"))["train"]
 
 
+def test_a_policy_for_a_hand_the_run_has_no_poses_for_says_how_to_make_them(
+    tmp_path, capsys):
+  from second_grasp_jax.train import evaluate_cli
+  policy = tmp_path / "allegro_policy"
+  policy.mkdir()
+  io.write_json(policy / "policy.json", {
+      "format": "second-grasp-policy/1", "obs_size": 3,
+      "config": config.load("cpu-smoke", ["hand=allegro"]).to_dict()})
+  run = tmp_path / "run"
+  (run / "ik" / "shadow").mkdir(parents=True)
+  assert evaluate_cli.run("cpu-smoke", str(run), policy=str(policy)) == 1
+  out = capsys.readouterr().out
+  assert "hand=allegro" in out and f"--maps {run / 'contact'} --hand allegro" in out
+
+
 def test_a_warp_policy_evaluates_under_c_on_the_cpu_only():
   from second_grasp_jax.train import evaluate_cli
   cfg = config.load("gpu")

@@ -78,6 +78,11 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
   if objects_dir is None:
     dirs = {s: pipeline.stage_dir(run_dir, s, cfg) for s in pipeline.STAGES}
     splits = tuple(cfg.eval.splits)
+    if not (dirs["ik"] / "pseudo_poses.npz").exists():
+      # e.g. an Allegro policy on a run folder made for the Shadow hand
+      print(f"no pseudo poses for hand={cfg.hand} in {dirs['ik']}; make them with "
+            f"`second-grasp ik --maps {dirs['contact']} --hand {cfg.hand}`")
+      return 1
   else:
     src = pathlib.Path(objects_dir).resolve()
     ucfg = cfglib.apply_overrides(cfg, {"objects.import_dir": str(src)})

@@ -198,22 +198,25 @@ def test_an_exported_policy_json_loads_the_config_it_was_trained_with(tmp_path):
 
 def test_a_policy_trained_from_a_checkpoint_elsewhere_evaluates_on_user_meshes(tmp_path):
   """An exported policy's config names its run's start (`train.init_from`) as a
-  path on the training machine; evaluation must not need that file."""
-  from second_grasp_jax.train import evaluate_cli
+  path on the training machine; evaluating user meshes (the stages up to ik)
+  must not need that file."""
   trained = config.load("gpu", ["train.init_from=/elsewhere/runs/gpu_split_ft/init"])
   io.write_json(tmp_path / "policy.json", {"format": "second-grasp-policy/1",
                                            "obs_size": 3, "config": trained.to_dict()})
   cfg = config.load(str(tmp_path / "policy.json"))
   with pytest.raises(FileNotFoundError, match="gpu_split_ft"):
     pipeline.fingerprints(cfg)
-  cfg = evaluate_cli.without_training_start(cfg)
-  assert cfg.train.init_from == "" and cfg.ppo.to_dict() == trained.ppo.to_dict()
   meshes = tmp_path / "meshes"
   meshes.mkdir()
   (meshes / "a.obj").write_text("v 0 0 0\n")
   from second_grasp_jax import config as cfglib
   user = cfglib.apply_overrides(cfg, {"objects.import_dir": str(meshes)})
-  assert set(pipeline.fingerprints(user)) == set(pipeline.STAGES)
+  upto_ik = pipeline.fingerprints(user, until="ik")
+  assert list(upto_ik) == list(pipeline.STAGES[:pipeline.STAGES.index("ik") + 1])
+  assert list(pipeline.fingerprints(user, until="objects")) == ["objects"]
+  # the stages it does compute are the full chain's
+  full = pipeline.fingerprints(cfglib.apply_overrides(user, {"train.init_from": ""}))
+  assert all(full[s] == fp for s, fp in upto_ik.items())
 
 
 def test_user_meshes_without_a_category_are_reported_by_name():

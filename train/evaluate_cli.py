@@ -14,17 +14,6 @@ def _config(config_arg: str, run_dir: pathlib.Path, overrides):
   return config.load(str(saved) if saved.exists() else config_arg, overrides)
 
 
-def without_training_start(cfg):
-  """`cfg` with `train.init_from` cleared. Evaluation never trains, and an
-  exported policy's config names the checkpoint its run started from as a path
-  on the machine that trained it; the stage fingerprints (computed for user
-  meshes) would otherwise fail to find it."""
-  from second_grasp_jax import config as cfglib
-  if not cfg.train.init_from:
-    return cfg
-  return cfglib.apply_overrides(cfg, {"train.init_from": ""})
-
-
 def name_uncategorised(categories: dict[int, str], ids: dict[int, str]) -> dict[int, str]:
   """Each "unknown" category (a mesh of a plain user folder) replaced by its
   object's id, so the per-category tables of a user-mesh evaluation list each
@@ -69,7 +58,6 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
   else:
     from second_grasp_jax.train import config
     cfg = config.load(str(policy_dir / "policy.json"), overrides)
-  cfg = without_training_start(cfg)
   swapped = cpu_impl_overrides(cfg, jax.default_backend())
   if swapped != tuple(cfg.env.overrides) and not cfg.eval.impl:
     print("eval: the policy was trained under impl=warp (MuJoCo Warp, slow on a "
@@ -86,7 +74,7 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
   else:
     src = pathlib.Path(objects_dir).resolve()
     ucfg = cfglib.apply_overrides(cfg, {"objects.import_dir": str(src)})
-    fp = pipeline.fingerprints(ucfg)["objects"][:8]
+    fp = pipeline.fingerprints(ucfg, until="objects")["objects"][:8]
     user_dir = run_dir / "user" / f"{src.name}-{fp}"
     # Import, render, contact maps and pseudo poses for the user's meshes.
     pipeline.run(ucfg, user_dir, until="ik")

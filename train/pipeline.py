@@ -108,12 +108,17 @@ def checkpoint_fingerprint(cfg: cfglib.ConfigDict, ik_fingerprint: str) -> str:
   return io.tree_fingerprint("train", inputs, ik_fingerprint)
 
 
-def fingerprints(cfg: cfglib.ConfigDict) -> dict[str, str]:
-  """Chained fingerprints: each stage's covers everything upstream."""
+def fingerprints(cfg: cfglib.ConfigDict, until: str | None = None) -> dict[str, str]:
+  """Chained fingerprints: each stage's covers everything upstream. With
+  `until`, only the stages up to it: a run that stops there does not read the
+  inputs of later ones (`train.init_from`'s checkpoint, which an exported
+  policy's config names as a path on the machine that trained it)."""
   out, prev = {}, ""
   for stage in STAGES:
     prev = io.tree_fingerprint(stage, stage_inputs(stage, cfg), prev)
     out[stage] = prev
+    if stage == until:
+      break
   return out
 
 
@@ -156,7 +161,7 @@ def run(cfg: cfglib.ConfigDict, run_dir: io.PathLike, *,
   run_dir.mkdir(parents=True, exist_ok=True)
   fns = dict(STAGE_FNS)
   fns.update(stage_fns or {})
-  fps = fingerprints(cfg)
+  fps = fingerprints(cfg, until)
   dirs = {s: stage_dir(run_dir, s, cfg) for s in STAGES}
   ctx = Context(cfg=cfg, run_dir=run_dir, dirs=dirs, fingerprints=fps,
                 resume=resume)

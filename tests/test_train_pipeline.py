@@ -239,6 +239,26 @@ def test_the_env_follows_the_hand_unless_named():
       config.load("cpu-smoke"))["train"]
 
 
+def test_a_bad_env_override_or_hand_fails_before_any_stage_runs(tmp_path, capsys):
+  fake = FakeStages()
+  for bad, match in ((['env.overrides=("reward.nosuch=1",)'], "reward.nosuch"),
+                     (['env.overrides=("impl=cuda",)'], "impl"),
+                     (["hand=robotiq"], "robotiq")):
+    with pytest.raises(pipeline.ConfigError, match=match):
+      pipeline.run(config.load("cpu-smoke", bad), tmp_path, stage_fns=fake.fns(),
+                   log=lambda m: None)
+    assert fake.calls == []
+  # a run that stops before training does not need the env
+  pipeline.run(config.load("cpu-smoke", ['env.overrides=("reward.nosuch=1",)']),
+               tmp_path, until="ik", stage_fns=fake.fns(), log=lambda m: None)
+  assert fake.calls == ["objects", "render", "contact", "ik"]
+  from second_grasp_jax import cli
+  with pytest.raises(SystemExit, match="error: env.overrides / hand: .*reward.nosuch"):
+    cli.main(["pipeline", "--run-dir", str(tmp_path / "cli"),
+              "--set", 'env.overrides=("reward.nosuch=1",)'])
+  assert not (tmp_path / "cli").exists()
+
+
 def test_a_policy_for_a_hand_the_run_has_no_poses_for_says_how_to_make_them(
     tmp_path, capsys):
   from second_grasp_jax.train import evaluate_cli

@@ -56,6 +56,10 @@ def _pipeline(args: argparse.Namespace) -> int:
   _compile_cache()
   from second_grasp_jax.train import pipeline
   cfg = _load_cfg(args)
+  try:
+    pipeline.check_config(cfg, args.until)
+  except pipeline.ConfigError as e:
+    raise SystemExit(f"error: {e}") from None
   status = pipeline.run(cfg, _run_dir(args), until=args.until, resume=args.resume)
   print("pipeline: " + ", ".join(f"{k} {v}" for k, v in status.items()))
   return 0
@@ -76,7 +80,12 @@ def _eval(args: argparse.Namespace) -> int:
 def _ablate(args: argparse.Namespace) -> int:
   _compile_cache()
   from second_grasp_jax.train import ablate
+  from second_grasp_jax.train import pipeline
   cfg = _load_cfg(args)
+  try:
+    pipeline.check_config(cfg)
+  except pipeline.ConfigError as e:
+    raise SystemExit(f"error: {e}") from None
   table = ablate.run(cfg, _run_dir(args), variants=args.variants,
                      resume=args.resume)
   print(table)

@@ -122,6 +122,32 @@ def fingerprints(cfg: cfglib.ConfigDict, until: str | None = None) -> dict[str, 
   return out
 
 
+class ConfigError(ValueError):
+  """A config the stages would reject, found before any of them runs."""
+
+
+def check_config(cfg: cfglib.ConfigDict, until: str | None = None) -> None:
+  """Checks what a run up to `until` would otherwise find wrong only when it
+  gets there: the hand's env, and `env.overrides` against that env's config
+  (a typo there used to surface after the objects, renders, contact maps and
+  pseudo poses had been made).
+
+  Raises:
+    ConfigError: naming the key.
+  """
+  if until is not None and STAGES.index(until) < STAGES.index("train"):
+    return
+  from second_grasp_jax import envs
+  from second_grasp_jax.envs import lift
+  from second_grasp_jax.train import envio
+  try:
+    name = envio.env_name(cfg)
+    lift.validate_config(cfglib.apply_overrides(
+        envs.default_config(name), cfglib.parse_overrides(cfg.env.overrides)))
+  except ValueError as e:
+    raise ConfigError(f"env.overrides / hand: {e}") from None
+
+
 def read_stamp(folder: pathlib.Path) -> dict[str, Any] | None:
   p = folder / STAMP
   return io.read_json(p) if p.exists() else None
@@ -154,9 +180,11 @@ def run(cfg: cfglib.ConfigDict, run_dir: io.PathLike, *,
 
   Raises:
     ValueError: for an unknown `until`.
+    ConfigError: for a hand or env override the train stage would reject.
   """
   if until is not None and until not in STAGES:
     raise ValueError(f"--until {until!r} is not a stage; stages: {STAGES}")
+  check_config(cfg, until)
   run_dir = pathlib.Path(run_dir)
   run_dir.mkdir(parents=True, exist_ok=True)
   fns = dict(STAGE_FNS)

@@ -50,3 +50,32 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
   assert sorted(p.name for p in target.parent.iterdir()) == ["x.json"]
   io.write_npz(tmp_path / "arr.npz", a=[1, 2])
   assert io.read_npz(tmp_path / "arr.npz")["a"].tolist() == [1, 2]
+
+
+def test_a_non_editable_install_works_from_another_folder(tmp_path):
+  """What a user of another JAX project gets from `pip install <repo>`: the
+  stage folders as subpackages and the hand models' data files."""
+  import pathlib
+  repo = pathlib.Path(__file__).resolve().parents[1]
+  site = tmp_path / "site"
+  build = subprocess.run(
+      [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps",
+       "--no-build-isolation", "--target", str(site), str(repo)],
+      capture_output=True, text=True, cwd=tmp_path, timeout=300)
+  assert build.returncode == 0, build.stderr[-2000:]
+  script = (
+      "import second_grasp_jax as s, pathlib\n"
+      f"assert pathlib.Path(s.__file__).is_relative_to({str(site)!r}), s.__file__\n"
+      "from second_grasp_jax import contact, ik, envs, train, hands\n"
+      "from second_grasp_jax.ik import solver\n"
+      "from second_grasp_jax.train import config\n"
+      "assert callable(contact.run_sgcr) and callable(solver.batched_solver)\n"
+      "assert envs.default_config('AllegroLift').hand == 'allegro'\n"
+      "config.load('gpu')\n"
+      "for h in ('shadow', 'allegro', 'leap'):\n"
+      "  spec = hands.load(h)\n"
+      "print('ok')\n")
+  run = subprocess.run([sys.executable, "-c", script], capture_output=True,
+                       text=True, cwd=tmp_path, timeout=300,
+                       env={**__import__("os").environ, "PYTHONPATH": str(site)})
+  assert run.returncode == 0 and run.stdout.strip().endswith("ok"), run.stderr[-3000:]

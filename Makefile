@@ -23,6 +23,7 @@ help:
 	@echo "make test     # unit tests"
 	@echo "make objects render contact ik   # one stage (cached)"
 	@echo "make bench    # all benchmarks (bench-objects bench-render bench-contact bench-ik bench-env bench-train)"
+	@echo "               # they write docs/results/ and docs/benchmarks/; ARGS=--quick: a smoke run, into runs/bench-quick/"
 	@echo "make report   # RUN_DIR/report/train.{json,md} from RUN_DIR's logs (ARGS=\"--out-json docs/results/train.json --out-md docs/benchmarks/train.md\" publishes)"
 	@echo "make ablate   # the paper's ablation table"
 	@echo "make clean    # deletes runs/ (every run folder) and .pytest_cache"

@@ -373,7 +373,8 @@ def main(argv=None) -> int:
   parser.add_argument("--work-dir", default=None,
                       help="where objects/renders go (default runs/bench-contact)")
   parser.add_argument("--out", default=None,
-                      help="results JSON (default docs/results/contact.json)")
+                      help="results JSON (default docs/results/contact.json; "
+                      "--quick: runs/bench-quick/results/)")
   parser.add_argument("--md", default=None,
                       help="Markdown table (default docs/benchmarks/contact.md)")
   parser.add_argument("--set", dest="overrides", action="append", default=[],
@@ -386,8 +387,8 @@ def main(argv=None) -> int:
                       f"n{args.n_per_category}_r{args.resolution}")
   result = run_bench(args.n_per_category, args.resolution, work, args.batch,
                      args.box_noise, args.overrides)
-  out = pathlib.Path(args.out or REPO / "docs" / "results" / "contact.json")
-  md = pathlib.Path(args.md or REPO / "docs" / "benchmarks" / "contact.md")
+  out = io.bench_output(args.out, "docs/results/contact.json", args.quick, REPO)
+  md = io.bench_output(args.md, "docs/benchmarks/contact.md", args.quick, REPO)
   previous = None
   if out.exists():
     try:

@@ -158,11 +158,16 @@ def main(argv=None) -> int:
                       help="30 objects at 128 and 256 (a minute on 2 CPU cores)")
   parser.add_argument("--n", type=int, default=None, help="objects per resolution")
   parser.add_argument("--sizes", type=int, nargs="+", default=[128, 256])
-  parser.add_argument("--out-json", default=str(REPO / "docs/results/render.json"))
-  parser.add_argument("--out-md", default=str(REPO / "docs/benchmarks/render.md"))
+  parser.add_argument("--out-json", default=None,
+                      help="default docs/results/render.json (--quick: runs/bench-quick/)")
+  parser.add_argument("--out-md", default=None, help="default docs/benchmarks/render.md")
   args = parser.parse_args(argv)
   n = args.n or (30 if args.quick else 1000)
   from second_grasp_jax import io
+  args.out_json = io.bench_output(args.out_json, "docs/results/render.json",
+                                  args.quick, REPO)
+  args.out_md = io.bench_output(args.out_md, "docs/benchmarks/render.md",
+                                args.quick, REPO)
   runs = []
   for size in args.sizes:
     r = run(n, size)

@@ -250,13 +250,16 @@ def main(argv=None) -> int:
   parser.add_argument("--merge", action="store_true",
                       help="merge into an existing --out-json of the same machine, "
                       "impl, env and --steps (run world counts as separate calls)")
-  parser.add_argument("--out-json", default="docs/results/env.json")
-  parser.add_argument("--out-md", default="docs/benchmarks/env.md")
+  parser.add_argument("--out-json", default=None,
+                      help="default docs/results/env.json (--quick: runs/bench-quick/)")
+  parser.add_argument("--out-md", default=None, help="default docs/benchmarks/env.md")
   args = parser.parse_args(argv)
+  from second_grasp_jax import io  # pylint: disable=g-import-not-at-top
+  args.out_json = io.bench_output(args.out_json, "docs/results/env.json", args.quick)
+  args.out_md = io.bench_output(args.out_md, "docs/benchmarks/env.md", args.quick)
   if args.quick:
     args.worlds, args.steps, args.objects = [16], 5, 16
     args.playground_worlds = 16
-  from second_grasp_jax import io  # pylint: disable=g-import-not-at-top
   import jax  # pylint: disable=g-import-not-at-top
 
   gpu = next((d.device_kind for d in jax.devices() if d.platform == "gpu"), None)

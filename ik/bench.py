@@ -544,8 +544,9 @@ def main(argv=None) -> int:
   p.add_argument("--throughput-only", action="store_true",
                  help="only poses/s at 12 iterations and mink on this host; "
                  "merged into an existing full --json table (and --md)")
-  p.add_argument("--json", default="docs/results/ik.json")
-  p.add_argument("--md", default="docs/benchmarks/ik.md")
+  p.add_argument("--json", default=None,
+                 help="default docs/results/ik.json (--quick: runs/bench-quick/)")
+  p.add_argument("--md", default=None, help="default docs/benchmarks/ik.md")
   a = p.parse_args(argv)
   if a.approach_sweep is not None:
     if not (a.maps and a.objects_dir):
@@ -554,6 +555,9 @@ def main(argv=None) -> int:
                    rows=a.objects or 100000)
     return 0
   n = a.objects or (20 if a.quick else 100)
+  from second_grasp_jax import io
+  a.json = io.bench_output(a.json, "docs/results/ik.json", a.quick)
+  a.md = io.bench_output(a.md, "docs/benchmarks/ik.md", a.quick)
   run(n_objects=n, quick=a.quick, seed=a.seed,
       mink_rows=a.mink_rows or (10 if a.quick else None), throughput_batch=a.batch,
       out_json=a.json, out_md=a.md, maps_dir=a.maps, objects_dir=a.objects_dir,

@@ -93,3 +93,27 @@ def tree_fingerprint(*items: Any) -> str:
   """Stable short hash of JSON-able items (configs, input hashes): a cache key."""
   blob = json.dumps(items, sort_keys=True, default=_json_default).encode()
   return hashlib.sha256(blob).hexdigest()[:16]
+
+
+# Where `--quick` benchmark runs write: a smoke run must not replace the
+# published figures under docs/ (`make bench ARGS=--quick` once did).
+QUICK_BENCH_DIR = "runs/bench-quick"
+
+
+def bench_output(given: PathLike | None, published: str, quick: bool,
+                 root: PathLike = ".") -> pathlib.Path:
+  """A benchmark's output path.
+
+  Args:
+    given: the path the user passed (wins), or None.
+    published: the docs/-relative default, e.g. "docs/results/ik.json".
+    quick: the run was `--quick`: the default moves to runs/bench-quick/
+      (e.g. runs/bench-quick/results/ik.json).
+    root: what `published` is relative to (the repository or the cwd).
+  """
+  if given is not None:
+    return pathlib.Path(given)
+  rel = pathlib.PurePosixPath(published)
+  if quick:
+    rel = pathlib.PurePosixPath(QUICK_BENCH_DIR, *rel.parts[1:])
+  return pathlib.Path(root) / rel

@@ -59,9 +59,12 @@ def main(argv=None) -> int:
   p.add_argument("--preset", default="gpu")
   p.add_argument("--env", default="ShadowLift")
   p.add_argument("--set", dest="overrides", action="append", default=[])
-  p.add_argument("--out-json", default="docs/results/train.json")
-  p.add_argument("--out-md", default="docs/benchmarks/train.md")
+  p.add_argument("--out-json", default=None,
+                 help="default docs/results/train.json (--quick: runs/bench-quick/)")
+  p.add_argument("--out-md", default=None, help="default docs/benchmarks/train.md")
   args = p.parse_args(argv)
+  args.out_json = io.bench_output(args.out_json, "docs/results/train.json", args.quick)
+  args.out_md = io.bench_output(args.out_md, "docs/benchmarks/train.md", args.quick)
   sizes = args.num_envs or ([8] if args.quick else [1024, 4096, 8192])
   unroll = 8 if args.quick else args.unroll
   extra = list(args.overrides)

@@ -179,19 +179,22 @@ def main(argv=None) -> int:
                       help="instances per category for the CoACD timing")
   parser.add_argument("--workers", type=int, default=1, help="processes for make_dataset")
   parser.add_argument("--quick", action="store_true", help="n=150, 1 CoACD per category")
-  parser.add_argument("--out", default="docs", help="docs folder (results/, benchmarks/)")
+  parser.add_argument("--out", default=None, help="docs folder (results/, benchmarks/); "
+                      "default docs, or runs/bench-quick with --quick")
   parser.add_argument("--markdown-only", action="store_true",
                       help="rewrite the Markdown table from an existing results JSON")
   args = parser.parse_args(argv)
+  from second_grasp_jax import io
+  out = io.bench_output(args.out, "docs", args.quick)
   if args.markdown_only:
-    from second_grasp_jax import io
-    out = pathlib.Path(args.out)
+    if not (out / "results" / "objects.json").exists():
+      parser.error(f"--markdown-only: no {out / 'results' / 'objects.json'} to rewrite "
+                   "the table from; run the benchmark first")
     io.write_text(out / "benchmarks" / "objects.md",
                   _markdown(io.read_json(out / "results" / "objects.json")))
     return 0
   if args.quick:
     args.n, args.coacd_per_category = 150, 1
-  from second_grasp_jax import io
   command = " ".join(["python -m second_grasp_jax.objects.bench", *(argv or [])])
   res = dict(command=command, hardware=_hardware())
   res["geometry"] = bench_geometry(args.n)
@@ -202,7 +205,6 @@ def main(argv=None) -> int:
   print("coacd:", json.dumps(res["coacd"]), flush=True)
   res["import"] = bench_import(30 if args.quick else 100)
   print("import:", json.dumps(res["import"]), flush=True)
-  out = pathlib.Path(args.out)
   io.write_json(out / "results" / "objects.json", res)
   io.write_text(out / "benchmarks" / "objects.md", _markdown(res))
   print(_markdown(res))

@@ -18,7 +18,7 @@ PYTEST_ARGS ?=
         bench bench-objects bench-render bench-contact bench-ik bench-env bench-train report clean
 
 help:
-	@echo "make train    # whole pipeline (objects, renders, contact maps, IK, PPO, eval) on CONFIG=$(CONFIG)"
+	@echo "make train    # whole pipeline (objects, renders, contact maps, IK, PPO, eval) on CONFIG=$(CONFIG) (OBJECTS=DIR: on your meshes)"
 	@echo "make eval     # evaluate the exported policy of RUN_DIR (OBJECTS=DIR for your meshes, POLICY=DIR for another policy)"
 	@echo "make test     # unit tests"
 	@echo "make objects render contact ik   # one stage (cached)"
@@ -42,7 +42,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q --durations=15 $(PYTEST_ARGS) tests
 
 train: $(STAMP)
-	$(CLI) pipeline --config $(CONFIG) --run-dir $(RUN_DIR) $(ARGS)
+	$(CLI) pipeline --config $(CONFIG) --run-dir $(RUN_DIR) $(if $(OBJECTS),--set objects.import_dir=$(OBJECTS)) $(ARGS)
 
 eval: $(STAMP)
 	$(CLI) eval --config $(CONFIG) --run-dir $(RUN_DIR) $(if $(OBJECTS),--objects $(OBJECTS)) $(if $(POLICY),--policy $(POLICY)) $(ARGS)

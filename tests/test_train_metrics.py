@@ -194,8 +194,13 @@ def test_intent_rows_pool_by_category_and_part():
   cats = {0: "mug", 1: "mug", 2: "bottle"}
   names = {(0, 0): "body", (0, 1): "handle", (1, 0): "body", (1, 1): "handle",
            (2, 0): "neck", (2, 1): "neck 2"}
-  parts = evaluate.breakdown(rec, cfg, cats, names)["intent_parts"]
+  out = evaluate.breakdown(rec, cfg, cats, names,
+                          {0: "mug_0", 1: "mug_1", 2: "bottle_0"})
+  parts = out["intent_parts"]
   assert set(parts) == {"mug:body", "mug:handle", "bottle:neck"}
+  # each object's own rows are named by its id
+  assert "mug_1:handle" in out["intents"] and "bottle_0:neck 2" in out["intents"]
+  assert out["intents"]["mug_1:handle"]["object_index"] == 1
   handle = parts["mug:handle"]  # episodes 2, 3, 6, 7
   assert handle["episodes"] == 4
   assert handle["touched_requested_part"]["value"] == pytest.approx(1 / 4)

@@ -136,6 +136,22 @@ def test_imported_mesh_folder_enters_the_fingerprint(tmp_path):
   assert pipeline.fingerprints(cfg)["objects"] != fp1
 
 
+def test_imported_meshes_train_unless_a_split_is_named(tmp_path):
+  (tmp_path / "m").mkdir()
+  (tmp_path / "m" / "a.obj").write_text("v 0 0 0\n")
+  user = config.load("cpu-smoke", [f"objects.import_dir={str(tmp_path / 'm')!r}"])
+  assert pipeline.import_split(user) == "train"  # `make train OBJECTS=DIR`
+  named = config.load("cpu-smoke", [f"objects.import_dir={str(tmp_path / 'm')!r}",
+                                    "objects.import_split=test_unseen"])
+  assert pipeline.import_split(named) == "test_unseen"
+  assert (pipeline.fingerprints(user, "objects") !=
+          pipeline.fingerprints(named, "objects"))
+  # procedural objects ignore the split: the fingerprint stays what it was
+  assert (pipeline.fingerprints(config.load("cpu-smoke"), "objects") ==
+          pipeline.fingerprints(config.load(
+              "cpu-smoke", ["objects.import_split=test_unseen"]), "objects"))
+
+
 def test_box_split_enters_the_objects_fingerprint_only_when_on(monkeypatch, tmp_path):
   off = config.load("cpu-smoke")
   on = config.load("cpu-smoke", ["objects.collision_split_min_gain=0.05"])
@@ -219,11 +235,17 @@ def test_a_policy_trained_from_a_checkpoint_elsewhere_evaluates_on_user_meshes(t
   assert all(full[s] == fp for s, fp in upto_ik.items())
 
 
-def test_user_meshes_without_a_category_are_reported_by_name():
-  from second_grasp_jax.train import evaluate_cli
-  assert evaluate_cli.name_uncategorised(
-      {0: "unknown", 1: "mug", 2: "unknown"}, {0: "carton", 1: "core-mug-1", 2: "rod"}
-  ) == {0: "carton", 1: "mug", 2: "rod"}
+def test_user_meshes_without_a_category_are_reported_by_name(monkeypatch, tmp_path):
+  import types
+  from second_grasp_jax import objects
+  from second_grasp_jax.train import envio
+  records = [types.SimpleNamespace(id=i, category=c) for i, c in (
+      ("carton", "unknown"), ("core-mug-1", "mug"), ("rod", "unknown"))]
+  monkeypatch.setattr(objects, "load_manifest",
+                      lambda _: types.SimpleNamespace(objects=records))
+  names = envio.index_names({"objects": tmp_path, "contact": tmp_path})
+  assert names["categories"] == {0: "carton", 1: "mug", 2: "rod"}
+  assert names["ids"] == {0: "carton", 1: "core-mug-1", 2: "rod"}
 
 
 def test_the_env_follows_the_hand_unless_named():

@@ -57,7 +57,10 @@ def _base() -> dict[str, Any]:
           "categories": (),  # empty: every category
           "import_dir": "",  # a folder of user meshes (objects.import_meshes)
           "import_scale": 0.0,  # 0: keep the importer's default scaling
-          "import_split": "test_unseen",  # split recorded for imported meshes
+          # The split recorded for imported meshes; "": "train" when the run
+          # trains on them (`make train OBJECTS=DIR`), "test_unseen" for
+          # `make eval OBJECTS=DIR`.
+          "import_split": "",
           # The importer's imports.scale_extent ("": its default, half the
           # bounding-box diagonal set to import_scale or a seeded paper scale;
           # "native": keep the meshes' own size in metres, only centred).

@@ -145,10 +145,13 @@ def obs_layout(env) -> dict[str, Any]:
 
 def index_names(dirs: Mapping[str, pathlib.Path]) -> dict[str, dict]:
   """{"categories": {object index: category}, "ids": {object index: object id},
-  "intents": {(o, k): part}}."""
+  "intents": {(o, k): part}}. A mesh without a category (a plain user folder)
+  is its own category, named by its id, so the per-category tables list each
+  mesh; DexGraspNet and procedural categories are kept."""
   from second_grasp_jax import objects
   records = objects.load_manifest(dirs["objects"]).objects
-  categories = {i: r.category for i, r in enumerate(records)}
+  categories = {i: r.id if r.category == "unknown" else r.category
+                for i, r in enumerate(records)}
   ids = {r.id: i for i, r in enumerate(records)}
   intents: dict[tuple[int, int], str] = {}
   manifest = pathlib.Path(dirs["contact"]) / "manifest.json"

@@ -241,8 +241,10 @@ def _touched_rate(touched: np.ndarray, cfg) -> dict[str, Any]:
 
 def breakdown(rec: Mapping[str, np.ndarray], cfg,
               categories: Mapping[int, str] | None,
-              intents: Mapping[tuple[int, int], str] | None) -> dict[str, Any]:
-  """Per-category metrics, and per-intent 'touched the requested part' rates."""
+              intents: Mapping[tuple[int, int], str] | None,
+              object_ids: Mapping[int, str] | None = None) -> dict[str, Any]:
+  """Per-category metrics, and per-intent 'touched the requested part' rates
+  (keyed "<object id>:<part>", the object index where no id is given)."""
   out: dict[str, Any] = {"per_category": {}, "intents": {}, "intent_parts": {}}
   obj = rec["object_index"]
   cat = np.array([(categories or {}).get(int(i), "unknown") for i in obj])
@@ -261,8 +263,10 @@ def breakdown(rec: Mapping[str, np.ndarray], cfg,
       m = mo & (rec["intent_index"] == it)
       name = (intents or {}).get((o, it), f"intent{it}")
       n = int(m.sum())
-      out["intents"][f"{o}:{name}"] = {
-          "object_index": o, "intent_index": it, "part": name, "episodes": n,
+      object_id = (object_ids or {}).get(o, str(o))
+      out["intents"][f"{object_id}:{name}"] = {
+          "object_index": o, "object_id": object_id, "intent_index": it,
+          "part": name, "episodes": n,
           "touched_requested_part": _touched_rate(rec["touched"][m], cfg),
           "gsr": float(rec["success"][m].mean()) if n else math.nan,
       }
@@ -393,6 +397,7 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
              num_episodes: Callable[[Any], int] | int | None = None,
              categories: Mapping[int, str] | None = None,
              intents: Mapping[tuple[int, int], str] | None = None,
+             object_ids: Mapping[int, str] | None = None,
              splits: tuple[str, ...] | None = None,
              render_fn: Callable[..., Any] | None = None) -> dict[str, Any]:
   """Evaluates the exported policy in `policy_dir` on every split.
@@ -409,6 +414,7 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
       `eval.episodes_per_object` x the env's `num_rows`/`num_objects`).
     categories: object index -> category, for the per-category breakdown.
     intents: (object index, intent index) -> part name.
+    object_ids: object index -> id, naming the intent-conditioned rows.
     splits: defaults to `eval.splits`.
     render_fn: optional `(env, qpos (T, nq), row, path_stem, cfg) -> path`
       writing a video of the split's first episode (`video.render_rollout`).
@@ -457,7 +463,7 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
     first_qpos = rec.pop("_first_qpos", None)
     first_row = int(rec.pop("_first_row", -1))
     report["splits"][split] = {"overall": summarize_records(rec, cfg),
-                               **breakdown(rec, cfg, categories, intents)}
+                               **breakdown(rec, cfg, categories, intents, object_ids)}
     io.write_npz(out_dir / f"episodes_{split}.npz", **rec)
     if render_fn is not None and videos_left > 0:
       try:

@@ -14,13 +14,6 @@ def _config(config_arg: str, run_dir: pathlib.Path, overrides):
   return config.load(str(saved) if saved.exists() else config_arg, overrides)
 
 
-def name_uncategorised(categories: dict[int, str], ids: dict[int, str]) -> dict[int, str]:
-  """Each "unknown" category (a mesh of a plain user folder) replaced by its
-  object's id, so the per-category tables of a user-mesh evaluation list each
-  mesh; DexGraspNet categories are kept."""
-  return {i: ids[i] if c == "unknown" else c for i, c in categories.items()}
-
-
 def cpu_impl_overrides(cfg, backend: str) -> tuple[str, ...]:
   """`cfg.env.overrides` with impl=warp swapped for impl=c (MuJoCo's C engine,
   the reference physics; faster than MJX's jax impl on a CPU) on a CPU backend,
@@ -73,7 +66,9 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
       return 1
   else:
     src = pathlib.Path(objects_dir).resolve()
-    ucfg = cfglib.apply_overrides(cfg, {"objects.import_dir": str(src)})
+    ucfg = cfglib.apply_overrides(cfg, {
+        "objects.import_dir": str(src),
+        "objects.import_split": cfg.objects.import_split or "test_unseen"})
     fp = pipeline.fingerprints(ucfg, until="objects")["objects"][:8]
     user_dir = run_dir / "user" / f"{src.name}-{fp}"
     # Import, render, contact maps and pseudo poses for the user's meshes.
@@ -85,10 +80,9 @@ def run(config_arg: str, run_dir: str, overrides=(), objects_dir: str | None = N
   if policy is not None:  # beside the folder's own eval/, never over it
     out_dir = out_dir.with_name(f"eval_policy-{policy_tag(policy_dir)}")
   names = envio.index_names(dirs)
-  if objects_dir is not None:
-    names["categories"] = name_uncategorised(names["categories"], names["ids"])
   report = evaluate.evaluate(policy_dir, envio.eval_env(cfg, dirs), cfg, out_dir,
                              categories=names["categories"], intents=names["intents"],
+                             object_ids=names["ids"],
                              splits=splits, render_fn=video.render_rollout)
   for split, s in report["splits"].items():
     o = s["overall"]

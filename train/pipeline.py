@@ -68,6 +68,13 @@ def _train_inputs(cfg: cfglib.ConfigDict) -> dict[str, Any]:
   return d
 
 
+def import_split(cfg: cfglib.ConfigDict) -> str:
+  """The split imported meshes are recorded in: `objects.import_split`, or
+  "train" when unset (the run trains on them; `make eval OBJECTS=DIR` sets
+  "test_unseen")."""
+  return cfg.objects.import_split or "train"
+
+
 def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   """The config section (and extra inputs) a stage's fingerprint covers."""
   if stage == "objects":
@@ -76,6 +83,10 @@ def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
     off_when_unset = ("collision_split_min_gain", "import_scale_extent")
     d = {k: v for k, v in cfg.objects.to_dict().items()
          if k != "workers" and not (k in off_when_unset and not v)}
+    # The split matters only for imported meshes. Procedural runs keep the
+    # value the fingerprint had when it was the default.
+    d["import_split"] = (import_split(cfg) if cfg.objects.import_dir
+                         else "test_unseen")
     if cfg.objects.import_dir:
       d["import_files"] = _dir_digest(cfg.objects.import_dir)
     return d
@@ -236,7 +247,8 @@ def _objects(ctx: Context) -> None:
     overrides["imports.scale_extent"] = c.import_scale_extent
   if c.import_dir:
     objects.import_meshes(c.import_dir, out, scale=c.import_scale or None,
-                          seed=c.seed, split=c.import_split, config_overrides=overrides)
+                          seed=c.seed, split=import_split(ctx.cfg),
+                          config_overrides=overrides)
   else:
     objects.make_dataset(out, c.n_per_category, c.seed,
                          categories=list(c.categories) or None, workers=c.workers,
@@ -309,7 +321,8 @@ def _eval(ctx: Context) -> None:
   names = envio.index_names(ctx.dirs)
   evaluate.evaluate(ctx.dirs["train"] / "policy", envio.eval_env(ctx.cfg, ctx.dirs),
                     ctx.cfg, ctx.dirs["eval"], categories=names["categories"],
-                    intents=names["intents"], render_fn=video.render_rollout)
+                    intents=names["intents"], object_ids=names["ids"],
+                    render_fn=video.render_rollout)
 
 
 def _flat(section: cfglib.ConfigDict) -> dict[str, Any]:

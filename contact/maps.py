@@ -173,6 +173,30 @@ def _load_done(path: pathlib.Path, fingerprint: str) -> dict | None:
   return data
 
 
+class BackendError(RuntimeError):
+  """The proposer or segmenter could not be built: a setup problem (missing
+  weights or packages), the same for every object, so it stops the stage."""
+  user_facing = True  # the CLI prints the message without a traceback
+
+
+def _backends(proposal_cfg):
+  """(proposer, segmenter) built once for the stage.
+
+  Raises:
+    BackendError: naming the backend and why.
+  """
+  from second_grasp_jax.contact import proposals, segment
+  try:
+    proposer = proposals.make_proposer(proposal_cfg)
+    segmenter = segment.make_segmenter(proposal_cfg.segment)
+  except Exception as e:  # noqa: BLE001 (reported, not swallowed)
+    raise BackendError(
+        f"contact maps: the proposals backend {proposal_cfg.backend!r} (segmenter "
+        f"{proposal_cfg.segment.backend!r}) could not be built: "
+        f"{type(e).__name__}: {e}") from e
+  return proposer, segmenter
+
+
 def build_contact_maps(objects_dir, renders_dir, out_dir,
                        cfg: config_lib.ConfigDict | None = None,
                        object_ids: list[str] | None = None) -> pathlib.Path:
@@ -226,8 +250,7 @@ def build_contact_maps(objects_dir, renders_dir, out_dir,
       else:
         views = render.load_views(views_path)
         if proposer is None:
-          proposer = proposals.make_proposer(proposal_cfg)
-          segmenter = segment.make_segmenter(proposal_cfg.segment)
+          proposer, segmenter = _backends(proposal_cfg)
         t0 = time.perf_counter()
         intents, masks, conf = proposals.propose_and_segment(
             record, views, proposal_cfg, proposer=proposer, segmenter=segmenter)
@@ -254,6 +277,8 @@ def build_contact_maps(objects_dir, renders_dir, out_dir,
         intent_index.append(k_)
       for k in ROW_KEYS:
         arrays[k].append(np.asarray(result[k]))
+    except BackendError:
+      raise
     except Exception as e:  # one bad object never kills the batch
       warn(f"contact maps: skipping object {record.id!r}: {type(e).__name__}: {e}")
       skipped.append({"id": record.id, "reason": f"{type(e).__name__}: {e}"})

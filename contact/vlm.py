@@ -92,8 +92,9 @@ def load_qwen3vl(model: str, device: str = "auto", dtype: str = "auto"):
         f"Qwen3-VL weights {model!r} are not available locally ({type(e).__name__}: "
         f"{str(e).splitlines()[0][:200]}). Nothing is downloaded at run time: fetch "
         "them once yourself (e.g. `huggingface-cli download "
-        "Qwen/Qwen3-VL-8B-Instruct`) or set --set proposals.vlm.model=/local/path, "
-        "or use the offline proposer (proposals.backend=geometric).") from None
+        "Qwen/Qwen3-VL-8B-Instruct`) or set proposals.vlm.model=/local/path "
+        "(contact.proposals.vlm.model in a pipeline config), or use the offline "
+        "proposer (proposals.backend=geometric).") from None
   if device == "auto":
     device = "cuda" if torch.cuda.is_available() else "cpu"
   return net.to(device).eval(), tokenizer, image_processor

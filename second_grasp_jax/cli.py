@@ -51,6 +51,13 @@ def main(argv: list[str] | None = None) -> int:
     print("interrupted; finished outputs are kept and the next run resumes",
           file=sys.stderr)
     return 130
+  except Exception as e:
+    # Errors that name a setup problem (a bad config, missing model weights)
+    # carry `user_facing`; a traceback would only hide the message.
+    if getattr(e, "user_facing", False):
+      print(f"error: {e}", file=sys.stderr)
+      return 2
+    raise
 
 
 if __name__ == "__main__":

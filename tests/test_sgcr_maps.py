@@ -117,6 +117,17 @@ def test_contact_maps_name_the_cause_when_every_object_fails(run_dir, tmp_path):
   assert not (tmp_path / "contact" / maps.MAPS_FILE).exists()
 
 
+def test_a_backend_that_cannot_be_built_stops_at_the_first_object(run_dir, tmp_path):
+  # Missing weights (here: a json proposer without its folder) are the same for
+  # every object: one clear error, not a retry and a warning per object.
+  root, cfg, _ = run_dir
+  bad = maps.config_lib.from_dict(cfg.to_dict())
+  bad.proposals.json_dir = ""
+  with pytest.raises(maps.BackendError, match=r"backend 'json' .*json_dir") as e:
+    maps.build_contact_maps(root / "objects", root / "renders", tmp_path / "c", bad)
+  assert e.value.user_facing
+
+
 def test_quality_on_oracle_proposals(run_dir):
   root, _, _ = run_dir
   result = quality.evaluate(root / "objects", root / "contact")

@@ -275,9 +275,9 @@ def test_a_bad_env_override_or_hand_fails_before_any_stage_runs(tmp_path, capsys
                tmp_path, until="ik", stage_fns=fake.fns(), log=lambda m: None)
   assert fake.calls == ["objects", "render", "contact", "ik"]
   from second_grasp_jax import cli
-  with pytest.raises(SystemExit, match="error: env.overrides / hand: .*reward.nosuch"):
-    cli.main(["pipeline", "--run-dir", str(tmp_path / "cli"),
-              "--set", 'env.overrides=("reward.nosuch=1",)'])
+  assert cli.main(["pipeline", "--run-dir", str(tmp_path / "cli"),
+                   "--set", 'env.overrides=("reward.nosuch=1",)']) == 2
+  assert "error: env.overrides / hand: " in capsys.readouterr().err
   assert not (tmp_path / "cli").exists()
 
 

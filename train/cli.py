@@ -56,10 +56,6 @@ def _pipeline(args: argparse.Namespace) -> int:
   _compile_cache()
   from second_grasp_jax.train import pipeline
   cfg = _load_cfg(args)
-  try:
-    pipeline.check_config(cfg, args.until)
-  except pipeline.ConfigError as e:
-    raise SystemExit(f"error: {e}") from None
   status = pipeline.run(cfg, _run_dir(args), until=args.until, resume=args.resume)
   print("pipeline: " + ", ".join(f"{k} {v}" for k, v in status.items()))
   return 0
@@ -82,10 +78,7 @@ def _ablate(args: argparse.Namespace) -> int:
   from second_grasp_jax.train import ablate
   from second_grasp_jax.train import pipeline
   cfg = _load_cfg(args)
-  try:
-    pipeline.check_config(cfg)
-  except pipeline.ConfigError as e:
-    raise SystemExit(f"error: {e}") from None
+  pipeline.check_config(cfg)
   table = ablate.run(cfg, _run_dir(args), variants=args.variants,
                      resume=args.resume)
   print(table)

@@ -135,6 +135,7 @@ def fingerprints(cfg: cfglib.ConfigDict, until: str | None = None) -> dict[str, 
 
 class ConfigError(ValueError):
   """A config the stages would reject, found before any of them runs."""
+  user_facing = True  # the CLI prints the message without a traceback
 
 
 def check_config(cfg: cfglib.ConfigDict, until: str | None = None) -> None:

@@ -292,6 +292,50 @@ def test_evaluate_writes_reports_per_split_category_and_intent(killed_and_resume
   assert io.read_json(tmp_path / "eval.json")["splits"]["train"]["overall"]["episodes"] == 12
 
 
+def test_an_interrupted_evaluation_resumes_at_its_first_unfinished_batch(
+    killed_and_resumed, tmp_path, monkeypatch):
+  from second_grasp_jax import io
+  from second_grasp_jax.train import evaluate
+  cfg, env, out, _, _, _ = killed_and_resumed
+  cfg = config.load("cpu-smoke", OVERRIDES + ["eval.max_envs=4", "eval.seeds=(0, 1)"])
+  whole = evaluate.evaluate(out / "policy", lambda split: env, cfg, tmp_path / "a",
+                            num_episodes=12, splits=("train",))
+  assert not (tmp_path / "a" / evaluate.BATCHES).exists()
+  run_batch, calls = evaluate._run_batch, []
+
+  def interrupted(*args):
+    if len(calls) == 4:
+      raise KeyboardInterrupt
+    calls.append(1)
+    return run_batch(*args)
+  monkeypatch.setattr(evaluate, "_run_batch", interrupted)
+  with pytest.raises(KeyboardInterrupt):
+    evaluate.evaluate(out / "policy", lambda split: env, cfg, tmp_path / "b",
+                      num_episodes=12, splits=("train",))
+  assert len(list((tmp_path / "b" / evaluate.BATCHES).glob("*.npz"))) == 4
+  calls.clear()
+  monkeypatch.setattr(evaluate, "_run_batch", lambda *a: calls.append(1) or run_batch(*a))
+  resumed = evaluate.evaluate(out / "policy", lambda split: env, cfg, tmp_path / "b",
+                              num_episodes=12, splits=("train",))
+  assert len(calls) == 6 - 4  # 2 seeds x 3 batches of 4, 4 kept
+  for k, v in io.read_npz(tmp_path / "a" / "episodes_train.npz").items():
+    np.testing.assert_array_equal(v, io.read_npz(tmp_path / "b" / "episodes_train.npz")[k])
+  assert resumed["splits"] == whole["splits"]
+  # batches kept under other eval settings are not reused (seed 0's files
+  # have the same names, not the same key)
+  monkeypatch.setattr(evaluate, "_run_batch", interrupted)
+  calls.clear()
+  with pytest.raises(KeyboardInterrupt):
+    evaluate.evaluate(out / "policy", lambda split: env, cfg, tmp_path / "c",
+                      num_episodes=12, splits=("train",))
+  calls.clear()
+  monkeypatch.setattr(evaluate, "_run_batch", lambda *a: calls.append(1) or run_batch(*a))
+  evaluate.evaluate(out / "policy", lambda split: env, config.load(
+      "cpu-smoke", OVERRIDES + ["eval.max_envs=4", "eval.seeds=(0, 2)"]),
+      tmp_path / "c", num_episodes=12, splits=("train",))
+  assert len(calls) == 6
+
+
 def test_time_budget_stops_at_a_checkpoint_and_exports_it(tmp_path):
   import json
   cfg = config.load("cpu-smoke", OVERRIDES + ["train.max_minutes=1e-6"])

@@ -7,7 +7,8 @@ the joint configuration, the object/intent row and (when the env reports it)
 whether the hand touched the requested part. `metrics.summarize` turns these
 into GSR (20-step rule and latched), mSAD, ISR and SD with 95 % intervals, per
 split, per category and per intent; `eval.json` + `eval.md` are written, and a
-few rollout videos.
+few rollout videos. Each finished batch waits in `<out>/batches/` until the
+report is written, so an interrupted evaluation resumes where it stopped.
 
 What the env must expose (first name found in `state.metrics`, then
 `state.info`; see KEYS):
@@ -27,9 +28,12 @@ What the env must expose (first name found in `state.metrics`, then
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 import pathlib
 import re
+import shutil
 from typing import Any, Callable, Mapping
 
 import jax
@@ -39,6 +43,8 @@ import numpy as np
 from second_grasp_jax import io
 from second_grasp_jax.progress import progress, warn
 from second_grasp_jax.train import metrics as metrics_lib
+
+BATCHES = "batches"  # finished batches of an unfinished evaluation (out_dir/)
 
 # Quantity -> the names it may have in an env's metrics/info (first found wins).
 KEYS = {
@@ -173,14 +179,42 @@ def eval_batch(max_envs: int, backend: str) -> int:
   return max_envs
 
 
+def env_digest(env) -> str:
+  """What an env's episodes depend on besides the policy: its config and its
+  bank's arrays (a remade objects, contact or ik stage changes them)."""
+  config = getattr(env, "config", None)
+  bank = getattr(env, "bank", None)
+  arrays = {}
+  if bank is not None and dataclasses.is_dataclass(bank):
+    for f in dataclasses.fields(bank):
+      v = getattr(bank, f.name)
+      if hasattr(v, "shape"):
+        a = np.ascontiguousarray(np.asarray(v))
+        arrays[f.name] = [a.dtype.str, list(a.shape),
+                          hashlib.sha256(a.tobytes()).hexdigest()]
+  return io.tree_fingerprint(type(env).__name__,
+                             config.to_dict() if hasattr(config, "to_dict") else None,
+                             arrays)
+
+
+def policy_digest(policy_dir: io.PathLike) -> str:
+  """The exported policy by content (its folder may move)."""
+  files = sorted(p for p in pathlib.Path(policy_dir).iterdir() if p.is_file())
+  return io.tree_fingerprint([[p.name, io.file_sha256(p)] for p in files])
+
+
 def evaluate_split(env, policy_fn, cfg, num_episodes: int, split: str,
-                   rows: np.ndarray | None = None, rollout=None
+                   rows: np.ndarray | None = None, rollout=None,
+                   cache_dir: io.PathLike | None = None, fingerprint: str = ""
                    ) -> dict[str, np.ndarray]:
   """Runs `num_episodes` per seed on one env; returns the pooled records.
 
   An env with a bank and `reset_with_object` is swept row by row over `rows`
   (default: all its rows), so each (object, intent) gets the same number of
   episodes; another env draws its rows. `rollout` reuses a compiled rollout.
+  With `cache_dir`, each finished batch is kept there under `fingerprint`
+  (policy, env, eval settings: `evaluate` makes it), so an interrupted
+  evaluation resumes at the first batch it had not finished.
   """
   rollout = rollout or make_rollout(env, policy_fn, cfg.ppo.episode_length)
   bank = _bank_rows(env)
@@ -195,31 +229,62 @@ def evaluate_split(env, policy_fn, cfg, num_episodes: int, split: str,
   jobs = [(s, b) for s in cfg.eval.seeds for b in range(n_batches)]
   parts = []
   first_episode = None
+  key_of_batches = io.tree_fingerprint(fingerprint, split, num_episodes, batch,
+                                       sweep.tolist() if sweep is not None else None)
   for seed, b in progress(jobs, desc=f"eval {split}", unit="batch"):
-    key = jax.random.fold_in(jax.random.PRNGKey(int(seed)), b)
-    rows = None
-    if bank is not None:
-      rows = jnp.asarray(sweep[(b * batch + np.arange(batch)) % sweep.size],
-                         jnp.int32)
-    raw = jax.device_get(rollout(jax.random.split(key, batch), rows))
-    if first_episode is None and "qpos" in raw:
-      first_episode = {"qpos": np.asarray(raw.pop("qpos"))[0],
-                       "row": None if rows is None else int(np.asarray(rows)[0])}
-    raw.pop("qpos", None)
-    if bank is not None:
-      r = np.asarray(raw.get("row", rows))
-      raw["object_index"], raw["intent_index"] = bank[0][r], bank[1][r]
-    rec = episode_records(raw, cfg)
-    take = min(batch, num_episodes - b * batch)
-    rec = {k: v[:take] for k, v in rec.items()}
-    rec["seed"] = np.full(take, int(seed))
-    parts.append(rec)
+    path = (pathlib.Path(cache_dir) / f"{split}_seed{seed}_batch{b}.npz"
+            if cache_dir is not None else None)
+    rec = _cached_batch(path, key_of_batches)
+    if rec is None:
+      rec = _run_batch(rollout, cfg, bank, sweep, int(seed), b, batch, num_episodes)
+      if path is not None:
+        io.write_npz(path, _key=np.array(key_of_batches), **rec)
+    if first_episode is None and "_qpos" in rec:
+      first_episode = {"qpos": rec["_qpos"],
+                       "row": None if int(rec["_row"]) < 0 else int(rec["_row"])}
+    parts.append({k: v for k, v in rec.items() if not k.startswith("_")})
   out = _concat(parts)
   if first_episode is not None:
     out["_first_qpos"] = first_episode["qpos"]
     out["_first_row"] = np.array(-1 if first_episode["row"] is None
                                  else first_episode["row"])
   return out
+
+
+def _run_batch(rollout, cfg, bank, sweep, seed: int, b: int, batch: int,
+               num_episodes: int) -> dict[str, np.ndarray]:
+  """One batch of episodes -> its records (the first `take` of `batch`), with
+  the first episode's qpos (`_qpos`, `_row`) for a video."""
+  key = jax.random.fold_in(jax.random.PRNGKey(seed), b)
+  rows = None
+  if bank is not None:
+    rows = jnp.asarray(sweep[(b * batch + np.arange(batch)) % sweep.size], jnp.int32)
+  raw = jax.device_get(rollout(jax.random.split(key, batch), rows))
+  extra = {}
+  if "qpos" in raw:
+    extra = {"_qpos": np.asarray(raw.pop("qpos"))[0],
+             "_row": np.array(-1 if rows is None else int(np.asarray(rows)[0]))}
+  if bank is not None:
+    r = np.asarray(raw.get("row", rows))
+    raw["object_index"], raw["intent_index"] = bank[0][r], bank[1][r]
+  rec = episode_records(raw, cfg)
+  take = min(batch, num_episodes - b * batch)
+  rec = {k: v[:take] for k, v in rec.items()}
+  rec["seed"] = np.full(take, seed)
+  return {**rec, **extra}
+
+
+def _cached_batch(path: pathlib.Path | None, key: str) -> dict[str, np.ndarray] | None:
+  """A batch an earlier, interrupted evaluation finished under the same key."""
+  if path is None or not path.exists():
+    return None
+  try:
+    rec = io.read_npz(path)
+  except Exception:  # noqa: BLE001 (a damaged file is only recomputed)
+    return None
+  if str(rec.pop("_key", "")) != key:
+    return None
+  return rec
 
 
 def summarize_records(rec: Mapping[str, np.ndarray], cfg) -> dict[str, Any]:
@@ -459,7 +524,10 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
     if id(env) not in compiled:
       compiled[id(env)] = make_rollout(env, policy_fn, cfg.ppo.episode_length)
     rec = evaluate_split(env, policy_fn, cfg, n, split, rows=rows,
-                         rollout=compiled[id(env)])
+                         rollout=compiled[id(env)], cache_dir=out_dir / BATCHES,
+                         fingerprint=io.tree_fingerprint(
+                             policy_digest(policy_dir), env_digest(env),
+                             cfg.eval.to_dict(), int(cfg.ppo.episode_length)))
     first_qpos = rec.pop("_first_qpos", None)
     first_row = int(rec.pop("_first_row", -1))
     report["splits"][split] = {"overall": summarize_records(rec, cfg),
@@ -478,6 +546,7 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
   io.write_text(out_dir / "eval.md", markdown_table(report))
   report = nan_to_none(report)  # strict JSON: NaN (no successes) -> null
   io.write_json(out_dir / "eval.json", report)
+  shutil.rmtree(out_dir / BATCHES, ignore_errors=True)  # the report holds them now
   return report
 
 

@@ -1,7 +1,9 @@
 # Every target creates or reuses .venv and installs the pinned dependencies itself.
 # CONFIG picks a training preset (cpu-smoke: the small embedded default; gpu: the
-# real run). OBJECTS=DIR evaluates any folder of user meshes; POLICY=DIR
-# evaluates that exported policy (e.g. a GPU-trained one) instead of the run's.
+# real run). OBJECTS=DIR evaluates any folder of user meshes (make eval) or
+# trains on it (make train, into runs/CONFIG-DIRNAME unless RUN_DIR is given);
+# POLICY=DIR evaluates that exported policy (e.g. a GPU-trained one) instead of
+# the run's.
 PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
@@ -10,6 +12,9 @@ STAMP := $(VENV)/.installed
 CONFIG ?= cpu-smoke
 RUN_DIR ?= runs/$(CONFIG)
 OBJECTS ?=
+# `make train OBJECTS=DIR` keeps its own run folder: runs/CONFIG-DIRNAME, so
+# the procedural run's folder is not remade for the meshes (and back again).
+TRAIN_RUN_DIR := $(if $(and $(OBJECTS),$(filter file default,$(origin RUN_DIR))),runs/$(CONFIG)-$(notdir $(abspath $(OBJECTS))),$(RUN_DIR))
 POLICY ?=
 ARGS ?=
 PYTEST_ARGS ?=
@@ -18,7 +23,7 @@ PYTEST_ARGS ?=
         bench bench-objects bench-render bench-contact bench-ik bench-env bench-train report clean
 
 help:
-	@echo "make train    # whole pipeline (objects, renders, contact maps, IK, PPO, eval) on CONFIG=$(CONFIG) (OBJECTS=DIR: on your meshes)"
+	@echo "make train    # whole pipeline (objects, renders, contact maps, IK, PPO, eval) on CONFIG=$(CONFIG) (OBJECTS=DIR: on your meshes, into runs/CONFIG-DIRNAME)"
 	@echo "make eval     # evaluate the exported policy of RUN_DIR (OBJECTS=DIR for your meshes, POLICY=DIR for another policy)"
 	@echo "make test     # unit tests"
 	@echo "make objects render contact ik   # one stage (cached)"
@@ -42,7 +47,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q --durations=15 $(PYTEST_ARGS) tests
 
 train: $(STAMP)
-	$(CLI) pipeline --config $(CONFIG) --run-dir $(RUN_DIR) $(if $(OBJECTS),--set objects.import_dir=$(OBJECTS)) $(ARGS)
+	$(CLI) pipeline --config $(CONFIG) --run-dir $(TRAIN_RUN_DIR) $(if $(OBJECTS),--set objects.import_dir=$(OBJECTS)) $(ARGS)
 
 eval: $(STAMP)
 	$(CLI) eval --config $(CONFIG) --run-dir $(RUN_DIR) $(if $(OBJECTS),--objects $(OBJECTS)) $(if $(POLICY),--policy $(POLICY)) $(ARGS)

@@ -189,7 +189,9 @@ def _backends(proposal_cfg):
   try:
     proposer = proposals.make_proposer(proposal_cfg)
     segmenter = segment.make_segmenter(proposal_cfg.segment)
-  except Exception as e:  # noqa: BLE001 (reported, not swallowed)
+  except (ImportError, OSError, ValueError) as e:
+    # Setup problems only (missing packages, weights, files, a bad key); any
+    # other error (a bug, out of memory) keeps its traceback.
     raise BackendError(
         f"contact maps: the proposals backend {proposal_cfg.backend!r} (segmenter "
         f"{proposal_cfg.segment.backend!r}) could not be built: "

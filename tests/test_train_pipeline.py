@@ -265,11 +265,16 @@ def test_a_bad_env_override_or_hand_fails_before_any_stage_runs(tmp_path, capsys
   fake = FakeStages()
   for bad, match in ((['env.overrides=("reward.nosuch=1",)'], "reward.nosuch"),
                      (['env.overrides=("impl=cuda",)'], "impl"),
-                     (["hand=robotiq"], "robotiq")):
+                     (["hand=robotiq"], "robotiq"),
+                     (["eval.success_radius=0.0"], "success.radius")):
     with pytest.raises(pipeline.ConfigError, match=match):
       pipeline.run(config.load("cpu-smoke", bad), tmp_path, stage_fns=fake.fns(),
                    log=lambda m: None)
     assert fake.calls == []
+  # what the stage itself would override is not held against the config: the
+  # ablation switch turns the intent gate off
+  pipeline.check_config(config.load("cpu-smoke", [
+      'env.overrides=("reward.intent_gate=2.0",)', "guidance.contact_reward=False"]))
   # a run that stops before training does not need the env
   pipeline.run(config.load("cpu-smoke", ['env.overrides=("reward.nosuch=1",)']),
                tmp_path, until="ik", stage_fns=fake.fns(), log=lambda m: None)
@@ -277,7 +282,7 @@ def test_a_bad_env_override_or_hand_fails_before_any_stage_runs(tmp_path, capsys
   from second_grasp_jax import cli
   assert cli.main(["pipeline", "--run-dir", str(tmp_path / "cli"),
                    "--set", 'env.overrides=("reward.nosuch=1",)']) == 2
-  assert "error: env.overrides / hand: " in capsys.readouterr().err
+  assert "error: env config (env.overrides, hand, ppo, eval): " in capsys.readouterr().err
   assert not (tmp_path / "cli").exists()
 
 

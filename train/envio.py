@@ -96,6 +96,18 @@ def make_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path], split: st
   return envs.load(env_name(cfg), config=env.config, bank=env.bank.take(rows))
 
 
+def eval_overrides(cfg: cfglib.ConfigDict) -> dict[str, Any]:
+  """What evaluation changes in the training env's config (`eval_env`)."""
+  ev = cfg.eval
+  size, mass = float(ev.object_scale), float(ev.mass_scale)
+  extra = {"randomize.mass_scale": (mass, mass), "randomize.object_scales": (size,),
+           "randomize.max_scaled_extent": 0.0, "randomize.pseudo_pose_reset": 0.0,
+           "randomize.part_weights": (), "data.max_extent": float(ev.max_extent)}
+  if ev.impl:
+    extra["impl"] = str(ev.impl)
+  return extra
+
+
 def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   """`split -> (env, rows)` over one env holding every row.
 
@@ -113,13 +125,7 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   engine (envs/physics_c.py).
   """
   ev = cfg.eval
-  size, mass = float(ev.object_scale), float(ev.mass_scale)
-  extra = {"randomize.mass_scale": (mass, mass), "randomize.object_scales": (size,),
-           "randomize.max_scaled_extent": 0.0, "randomize.pseudo_pose_reset": 0.0,
-           "randomize.part_weights": (), "data.max_extent": float(ev.max_extent)}
-  if ev.impl:
-    extra["impl"] = str(ev.impl)
-  env = _load_full(cfg, dirs, extra)
+  env = _load_full(cfg, dirs, eval_overrides(cfg))
   objects_dir = pathlib.Path(dirs["objects"])
   splits = object_splits(objects_dir)
   keep = tuple(ev.categories)

@@ -527,7 +527,10 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
                          rollout=compiled[id(env)], cache_dir=out_dir / BATCHES,
                          fingerprint=io.tree_fingerprint(
                              policy_digest(policy_dir), env_digest(env),
-                             cfg.eval.to_dict(), int(cfg.ppo.episode_length)))
+                             cfg.eval.to_dict(), int(cfg.ppo.episode_length),
+                             # a run resumed on another device kind starts over,
+                             # so a report's device names all its episodes
+                             str(jax.devices()[0].device_kind)))
     first_qpos = rec.pop("_first_qpos", None)
     first_row = int(rec.pop("_first_row", -1))
     report["splits"][split] = {"overall": summarize_records(rec, cfg),

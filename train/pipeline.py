@@ -152,12 +152,16 @@ def check_config(cfg: cfglib.ConfigDict, until: str | None = None) -> None:
   from second_grasp_jax import envs
   from second_grasp_jax.envs import lift
   from second_grasp_jax.train import envio
+  # The env configs the train and eval stages build, less the data folders
+  # (placeholders here: only the keys and values are checked).
+  dirs = {k: pathlib.Path(k) for k in ("objects", "contact", "ik")}
   try:
     name = envio.env_name(cfg)
-    lift.validate_config(cfglib.apply_overrides(
-        envs.default_config(name), cfglib.parse_overrides(cfg.env.overrides)))
+    train_over = envio.env_overrides(cfg, dirs)
+    for over in (train_over, {**train_over, **envio.eval_overrides(cfg)}):
+      lift.validate_config(cfglib.apply_overrides(envs.default_config(name), over))
   except ValueError as e:
-    raise ConfigError(f"env.overrides / hand: {e}") from None
+    raise ConfigError(f"env config (env.overrides, hand, ppo, eval): {e}") from None
 
 
 def read_stamp(folder: pathlib.Path) -> dict[str, Any] | None:

@@ -1,5 +1,8 @@
 """The project installs as one package with the stage folders as subpackages."""
 
+import os
+import pathlib
+import re
 import subprocess
 import sys
 
@@ -55,7 +58,6 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
 def test_a_non_editable_install_works_from_another_folder(tmp_path):
   """What a user of another JAX project gets from `pip install <repo>`: the
   stage folders as subpackages and the hand models' data files."""
-  import pathlib
   repo = pathlib.Path(__file__).resolve().parents[1]
   site = tmp_path / "site"
   build = subprocess.run(
@@ -77,22 +79,19 @@ def test_a_non_editable_install_works_from_another_folder(tmp_path):
       "print('ok')\n")
   run = subprocess.run([sys.executable, "-c", script], capture_output=True,
                        text=True, cwd=tmp_path, timeout=300,
-                       env={**__import__("os").environ, "PYTHONPATH": str(site)})
+                       env={**os.environ, "PYTHONPATH": str(site)})
   assert run.returncode == 0 and run.stdout.strip().endswith("ok"), run.stderr[-3000:]
 
 
 def test_quick_benchmarks_leave_the_published_figures_alone(tmp_path):
   assert io.bench_output(None, "docs/results/ik.json", quick=False) == \
-      __import__("pathlib").Path("docs/results/ik.json")
+      pathlib.Path("docs/results/ik.json")
   assert io.bench_output(None, "docs/results/ik.json", quick=True, root=tmp_path) \
       == tmp_path / "runs/bench-quick/results/ik.json"
-  assert io.bench_output(None, "docs", quick=True) == \
-      __import__("pathlib").Path("runs/bench-quick")
+  assert io.bench_output(None, "docs", quick=True) == pathlib.Path("runs/bench-quick")
   assert str(io.bench_output("x/ik.json", "docs/results/ik.json", quick=True)) == \
       "x/ik.json"
   # every benchmark's output flags resolve through bench_output (no docs/ default)
-  import pathlib
-  import re
   repo = pathlib.Path(__file__).resolve().parents[1]
   for rel in ("second_grasp_jax/objects/bench.py", "contact/render_bench.py",
               "contact/bench.py", "ik/bench.py", "envs/bench.py", "train/bench.py"):

@@ -64,9 +64,15 @@ def table(rows: list[dict]) -> str:
 def run(cfg: cfglib.ConfigDict, run_dir: io.PathLike,
         variants: Sequence[str] | None = None, resume: bool = True,
         stage_fns=None) -> str:
-  """Runs the variants and writes the table; returns its Markdown."""
+  """Runs the variants and writes the table; returns its Markdown.
+
+  Raises:
+    pipeline.ConfigError: before any variant, for an env config none could run.
+  """
   from second_grasp_jax.progress import warn
   from second_grasp_jax.train import pipeline
+  # A bad env config would fail every variant below, each with only a warning.
+  pipeline.check_config(cfg)
   run_dir = pathlib.Path(run_dir)
   rows = []
   # Reuse the main run's stage folders and every variant's from earlier runs.

@@ -76,9 +76,7 @@ def _eval(args: argparse.Namespace) -> int:
 def _ablate(args: argparse.Namespace) -> int:
   _compile_cache()
   from second_grasp_jax.train import ablate
-  from second_grasp_jax.train import pipeline
   cfg = _load_cfg(args)
-  pipeline.check_config(cfg)
   table = ablate.run(cfg, _run_dir(args), variants=args.variants,
                      resume=args.resume)
   print(table)

@@ -158,16 +158,16 @@ def index_names(dirs: Mapping[str, pathlib.Path]) -> dict[str, dict]:
   records = objects.load_manifest(dirs["objects"]).objects
   categories = {i: r.id if r.category == "unknown" else r.category
                 for i, r in enumerate(records)}
-  ids = {r.id: i for i, r in enumerate(records)}
+  ids = {i: r.id for i, r in enumerate(records)}
+  index_of = {oid: i for i, oid in ids.items()}
   intents: dict[tuple[int, int], str] = {}
   manifest = pathlib.Path(dirs["contact"]) / "manifest.json"
   if manifest.exists():
     rows = io.read_json(manifest).get("rows", [])
     counters: dict[int, int] = {}
     for row in rows:
-      o = ids.get(row.get("object_id"), row.get("object_index", -1))
+      o = index_of.get(row.get("object_id"), row.get("object_index", -1))
       k = row.get("intent_index", counters.get(o, 0))
       counters[o] = k + 1
       intents[(int(o), int(k))] = str(row.get("part", f"intent{k}"))
-  return {"categories": categories, "ids": {i: r.id for i, r in enumerate(records)},
-          "intents": intents}
+  return {"categories": categories, "ids": ids, "intents": intents}

@@ -500,6 +500,8 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
                                     + "".join(f"; {c}" for c in conditions(cfg.eval))}
   videos_left = int(cfg.eval.num_videos)
   compiled: dict[int, Any] = {}
+  batch_keys: dict[int, str] = {}  # id(env) -> the key of its cached batches
+  policy_key = policy_digest(policy_dir)
   for split in splits or tuple(cfg.eval.splits):
     try:
       env = make_env(split)
@@ -523,14 +525,15 @@ def evaluate(policy_dir: io.PathLike, make_env: Callable[[str], Any], cfg,
       n = int(cfg.eval.episodes_per_object) * int(n_rows)
     if id(env) not in compiled:
       compiled[id(env)] = make_rollout(env, policy_fn, cfg.ppo.episode_length)
+      batch_keys[id(env)] = io.tree_fingerprint(
+          policy_key, env_digest(env), cfg.eval.to_dict(),
+          int(cfg.ppo.episode_length),
+          # a run resumed on another device kind starts over, so a report's
+          # device names all its episodes
+          str(jax.devices()[0].device_kind))
     rec = evaluate_split(env, policy_fn, cfg, n, split, rows=rows,
                          rollout=compiled[id(env)], cache_dir=out_dir / BATCHES,
-                         fingerprint=io.tree_fingerprint(
-                             policy_digest(policy_dir), env_digest(env),
-                             cfg.eval.to_dict(), int(cfg.ppo.episode_length),
-                             # a run resumed on another device kind starts over,
-                             # so a report's device names all its episodes
-                             str(jax.devices()[0].device_kind)))
+                         fingerprint=batch_keys[id(env)])
     first_qpos = rec.pop("_first_qpos", None)
     first_row = int(rec.pop("_first_row", -1))
     report["splits"][split] = {"overall": summarize_records(rec, cfg),

@@ -140,9 +140,10 @@ class ConfigError(ValueError):
 
 def check_config(cfg: cfglib.ConfigDict, until: str | None = None) -> None:
   """Checks what a run up to `until` would otherwise find wrong only when it
-  gets there: the hand's env, and `env.overrides` against that env's config
-  (a typo there used to surface after the objects, renders, contact maps and
-  pseudo poses had been made).
+  gets there: the hand's env, and the env configs the train and eval stages
+  build (`env.overrides` with what the stages add; a typo there used to
+  surface after the objects, renders, contact maps and pseudo poses had been
+  made).
 
   Raises:
     ConfigError: naming the key.

@@ -58,6 +58,9 @@ def default_config() -> config_lib.ConfigDict:
       "limit_passes": 1,
       "wrist_weight": 0.5,
       "standoff": 0.01,
+      # Fingertip targets lifted off the surface along the normal; 0 = off
+      # (solver.SolverParams.tip_offset).
+      "tip_offset": 0.0,
       "keepout_weight": 0.0,
       "keepout_margin": 0.005,
       "keepout_radius": 0.05,

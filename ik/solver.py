@@ -23,6 +23,11 @@ uses lambda = `damping` and is kept. With the optional keep-out / contact rows
 on, both are off (the plain clipped step those terms were tuned with).
 Fingers whose region is empty contribute zero rows (zero residual, zero step).
 
+Fingertip standoff (`tip_offset` > 0, off by default): each target is the
+chosen point moved `tip_offset` out along its normal, y + d n_y, so the pad
+site (inside the distal geom) ends where the geom's surface meets the object
+rather than the site itself; `residual` is then measured to the moved targets.
+
 Optional terms beyond the paper's objective, off by default, judged against the
 local tangent plane of the nearest contact point y (normal n_y) of a hand point s:
 g = (s - y) . n_y, active only within `keepout_radius` of y:
@@ -70,6 +75,11 @@ class SolverParams:
   limit_passes: int = 1        # active-set re-solves for joints hitting limits
   wrist_weight: float = 0.5    # W on the 6 wrist DoF (1 = plain DLS)
   standoff: float = 0.01       # init fingertip clearance (m)
+  # Fingertip targets this far out along the contact normal (m). The pad sites
+  # lie inside the distal geoms (Shadow: about 5 mm under the capsule's
+  # surface), so a pad on the surface puts the fingertip into the object;
+  # 0 = the paper's objective (pads on the contact points).
+  tip_offset: float = 0.0
   keepout_weight: float = 0.0  # palm keep-out rows; 0 = off
   keepout_margin: float = 0.005
   keepout_radius: float = 0.05
@@ -92,14 +102,17 @@ class SolverParams:
   finish_wrist_weight: float = 0.5
 
 
-def nearest_targets(tips: jax.Array, points: jax.Array,
-                    masks: jax.Array) -> tuple[jax.Array, jax.Array]:
-  """Nearest point of each finger's region.
+def nearest_targets(tips: jax.Array, points: jax.Array, masks: jax.Array,
+                    normals: jax.Array | None = None, offset: float = 0.0
+                    ) -> tuple[jax.Array, jax.Array]:
+  """Nearest point of each finger's region, optionally lifted off the surface.
 
   Args:
     tips: (F, 3) fingertip positions.
     points: (N, 3) contact points.
     masks: (F, N) bool regions.
+    normals: (N, 3) outward unit normals (needed when offset != 0).
+    offset: m along the chosen point's normal (`SolverParams.tip_offset`).
 
   Returns:
     y: (F, 3) targets (the fingertip itself when the region is empty);
@@ -109,7 +122,10 @@ def nearest_targets(tips: jax.Array, points: jax.Array,
   d2 = jnp.where(masks, d2, jnp.inf)
   idx = jnp.argmin(d2, axis=1)
   has = jnp.any(masks, axis=1)
-  y = jnp.where(has[:, None], points[idx], tips)
+  y = points[idx]
+  if offset:
+    y = y + offset * normals[idx]
+  y = jnp.where(has[:, None], y, tips)
   return y, has
 
 
@@ -165,9 +181,9 @@ def _sdf_rows(p, jac, sdf, weight, target, upper):
   return rows, jrows
 
 
-def _residual(kin, h, points, masks):
+def _residual(kin, h, points, normals, masks, offset):
   tips = kin_lib.points(kin, h, kin.tip_slice)
-  y, has = nearest_targets(tips, points, masks)
+  y, has = nearest_targets(tips, points, masks, normals, offset)
   e = (tips - y) * has[:, None]
   n = jnp.maximum(jnp.sum(has), 1)
   return jnp.sqrt(jnp.sum(e ** 2) / n), y
@@ -222,7 +238,7 @@ def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
   stop = kin.contact_slice.stop if use_contact else (f + 1 if use_palm else f)
   p, jac = kin_lib.points_and_jacobian(kin, h, slice(0, stop))
   tips, jtips = p[:f], jac[:f]
-  y, has = nearest_targets(tips, points, masks)
+  y, has = nearest_targets(tips, points, masks, normals, params.tip_offset)
   e = [((tips - y) * has[:, None]).reshape(-1)]                    # (3F,)
   jrows = [(jtips * has[:, None, None]).reshape(-1, kin.nq)]        # (3F, nq)
   if use_palm:
@@ -320,7 +336,7 @@ def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
       e, jmat, res, _ = lin(h)
       return step(h, e, jmat, params.damping), res
     h, hist = jax.lax.scan(body, h0, None, length=params.iterations)
-    res, y = _residual(kin, h, points, masks)
+    res, y = _residual(kin, h, points, normals, masks, params.tip_offset)
     return {"h": h, "residual": res,
             "residual_history": jnp.concatenate([hist, res[None]]),
             "targets": y}

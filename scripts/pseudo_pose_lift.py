@@ -5,7 +5,10 @@ For each selected bank row of a run, with no policy:
      the pose's orientation and xy, open fingers, raised to clear the object;
      object yaw 0, no xy noise), held while the object settles on the table;
   2. descend: the wrist servo targets ramp to the pseudo pose's wrist on the
-     settled object (its yaw included);
+     settled object (its yaw included); with `--approach M`, through a
+     pre-grasp point M back along the palm normal (first across at the start
+     height, then down to it), then in along the normal; with `--preshape
+     S`, the fingers close a share S of the way to the pose on the way down;
   3. close: the finger servo targets ramp to the pose's joints, `--squeeze`
      further on from the open hand (actuator lengths at those joints, so the
      Shadow Hand's coupled distal joints are driven through their tendons);
@@ -22,6 +25,7 @@ a high rate says the requested part is liftable by this hand at this size.
 Usage: .venv/bin/python scripts/pseudo_pose_lift.py RUN_DIR OUT_DIR
           [--categories kettle mug] [--parts handle] [--max-extent 0.15]
           [--per-group 6] [--squeeze 0.6] [--rise 0.15] [--rise-from-wrist]
+          [--approach 0.08] [--preshape 0.5]
           [--names mug_0000#1 --trace]   # one row, step by step
 Writes OUT_DIR/pseudo_pose_lift.{json,md} (atomically); rows are resumed from
 OUT_DIR/rows.jsonl, so an interrupted run continues where it stopped.
@@ -41,6 +45,7 @@ import numpy as np
 
 from second_grasp_jax import envs, io, objects
 from second_grasp_jax.envs import lift, object_bank, rewards
+from second_grasp_jax.ik import init
 
 
 def parse_args(argv=None):
@@ -61,6 +66,15 @@ def parse_args(argv=None):
                  help="finger targets this share past the pose, away from the open "
                       "hand (0-3; clipped to the servo ranges)")
   p.add_argument("--rise", type=float, default=0.15, help="m the wrist target rises")
+  p.add_argument("--approach", type=float, default=0.0,
+                 help="m: descend to a pre-grasp point this far back along the "
+                      "palm normal from the pose (over it at the start height, "
+                      "then down to it), then move in along the normal; 0: "
+                      "ramp straight from the start to the pose")
+  p.add_argument("--preshape", type=float, default=0.0,
+                 help="share (0-1) of the way from the open hand to the pose's "
+                      "fingers that the finger targets ramp to during the descent "
+                      "(0: open until the close phase)")
   p.add_argument("--rise-from-wrist", action="store_true",
                  help="raise the wrist target from where the wrist stands, not from "
                       "the pose's height (a hand the object stopped above the pose "
@@ -83,6 +97,10 @@ def parse_args(argv=None):
   # closes every finger as far as its servo goes
   if not 0 <= a.squeeze <= 3:
     p.error(f"--squeeze {a.squeeze}: must be in [0, 3]")
+  if not 0 <= a.preshape <= 1:
+    p.error(f"--preshape {a.preshape}: must be in [0, 1]")
+  if a.approach < 0:
+    p.error(f"--approach {a.approach}: must be >= 0")
   return a
 
 
@@ -149,6 +167,66 @@ def trace_line(m: mujoco.MjModel, d: mujoco.MjData, idx, obj_q: int, z_ctrl: int
           f"touching: {', '.join(sorted(bodies)) or '-'}")
 
 
+def approach_direction(wrist: np.ndarray) -> np.ndarray:
+  """(3,) unit palm normal (into the grasp) at wrist joints (6,) `wrist`.
+
+  The hinges give R = Rx(a) Ry(b) Rz(c) and the palm normal is +z at zero
+  angles (ik/init.py: the IK puts the grasp frame, z into the object, there)."""
+  return np.asarray(init.matrix_from_euler_xyz(np.asarray(wrist[3:6])))[:, 2]
+
+
+def descent_waypoints(start: np.ndarray, goal: np.ndarray, approach: float) -> list[np.ndarray]:
+  """Wrist targets (6,) the descent passes through, start to goal.
+
+  approach 0: [start, goal]. Otherwise a pre-grasp point `approach` m back
+  along the palm normal from the goal: across to over it at the start's
+  height (never lower than the pre-grasp point), down to it, then in along
+  the normal. The orientation turns to the goal's on the first leg."""
+  if approach <= 0:
+    return [start, goal]
+  pre = goal.copy()
+  pre[:3] = goal[:3] - approach * approach_direction(goal)
+  over = pre.copy()
+  over[2] = max(start[2], pre[2])
+  return [start, over, pre, goal]
+
+
+def along_waypoints(points: list[np.ndarray], u: float) -> np.ndarray:
+  """The point a share u in [0, 1] of the way along equal-time legs."""
+  legs = len(points) - 1
+  k = min(int(u * legs), legs - 1)
+  t = u * legs - k
+  return points[k] + t * (points[k + 1] - points[k])
+
+
+def pose_penetration(m: mujoco.MjModel, idx, qpos: np.ndarray,
+                     wrist: np.ndarray, fingers: np.ndarray) -> tuple[float, float]:
+  """(fingertip bodies, other hand bodies): the deepest penetration (m, >= 0)
+  of the hand's collision geoms into the object with the hand set at the pose.
+
+  `qpos` holds the object where it spawned; `wrist` (6,) is the pose's wrist
+  relative to it (world axes), `fingers` the pose's joints. Table contacts are
+  left out. The IK places the fingertip pad sites only, so this is what the
+  rest of the hand (and the fingertip geoms around the sites) does at the pose.
+  """
+  d = mujoco.MjData(m)
+  d.qpos[:] = qpos
+  obj_q = int(m.jnt_qposadr[m.body_jntadr[idx.object_body]])
+  d.qpos[idx.wrist_qpos] = wrist + np.r_[qpos[obj_q:obj_q + 3], 0.0, 0.0, 0.0]
+  d.qpos[idx.finger_qpos] = fingers
+  mujoco.mj_forward(m, d)
+  tips = set(m.site_bodyid[idx.fingertip_sites].tolist())
+  deepest = {True: 0.0, False: 0.0}
+  for c in d.contact[:d.ncon]:
+    b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+    if idx.object_body not in (b1, b2):
+      continue
+    other = b2 if b1 == idx.object_body else b1
+    if other != 0:  # the world body is the table
+      deepest[other in tips] = max(deepest[other in tips], -float(c.dist))
+  return deepest[True], deepest[False]
+
+
 def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   """One open-loop grasp of bank row `row` from reset state `state` (one world)."""
   idx = env.index
@@ -159,6 +237,10 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   mujoco.mj_forward(m, d)
   h = np.asarray(env.bank.pseudo_h[row], np.float64)
   obj_q = int(m.jnt_qposadr[m.body_jntadr[idx.object_body]])
+  # the spawned object is not turned (the env's yaw noise is off here)
+  at_pose, _ = env._yawed_wrist(h[:6].astype(np.float32), np.float32(0.0))  # pylint: disable=protected-access
+  pen_tip, pen_hand = pose_penetration(m, idx, d.qpos.copy(),
+                                       np.asarray(at_pose, np.float64), h[6:])
   # the object spawns above the table: let it settle under the raised hand
   for _ in range(max(1, int(round(a.settle / m.opt.timestep)))):
     mujoco.mj_step(m, d)
@@ -191,12 +273,17 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
         print(trace_line(m, d, idx, obj_q, z_ctrl, phase, (i + 1) * dt), flush=True)
     return True
 
+  legs = descent_waypoints(wrist_start, wrist_goal, a.approach)
+
+  preshaped = open_ + a.preshape * (closed - open_)
+
   def descend(u):
-    d.ctrl[idx.wrist_ctrl] = np.clip(wrist_start + u * (wrist_goal - wrist_start),
+    d.ctrl[idx.wrist_ctrl] = np.clip(along_waypoints(legs, u),
                                      lo[idx.wrist_ctrl], hi[idx.wrist_ctrl])
+    d.ctrl[idx.finger_ctrl] = open_ + u * (preshaped - open_)
 
   def close(u):
-    d.ctrl[idx.finger_ctrl] = open_ + u * (squeezed - open_)
+    d.ctrl[idx.finger_ctrl] = preshaped + u * (squeezed - preshaped)
 
   def touch_and_sad():
     # the env's SAD (rewards.success_affordance_distance), touching taken
@@ -208,7 +295,8 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
     touch = touching_tips(m, d, m.site_bodyid[idx.fingertip_sites], idx.object_body)
     return int(touch.sum()), 100 * float(rewards.success_affordance_distance(region, touch))
 
-  not_finite = {"row": row, "finite": False, "lifted": False, "rise_m": None, "sad_cm": None}
+  not_finite = {"row": row, "finite": False, "lifted": False, "rise_m": None, "sad_cm": None,
+                "pen_tip_mm": 1000 * pen_tip, "pen_hand_mm": 1000 * pen_hand}
   if not (run(n_desc, descend, "descend") and run(n_close, close, "close")):
     return not_finite
   touching_closed, sad_closed = touch_and_sad()
@@ -231,7 +319,8 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
           "lifted": bool(z_end - float(obj0[2]) >= a.lifted),
           "touching_closed": touching_closed, "sad_closed_cm": sad_closed,
           "touching": touching, "sad_cm": sad, "stalled_cm": stalled_cm,
-          "pushed_cm": pushed_cm}
+          "pushed_cm": pushed_cm, "pen_tip_mm": 1000 * pen_tip,
+          "pen_hand_mm": 1000 * pen_hand}
 
 
 def thumb_opposition(targets: np.ndarray, points: np.ndarray, normals: np.ndarray,
@@ -286,6 +375,11 @@ def _pushed(r: dict) -> bool:
   return (r.get("pushed_cm") or 0.0) >= 2.0
 
 
+def _median(results: list[dict], key: str) -> float | None:
+  xs = [r[key] for r in results if r.get(key) is not None]
+  return float(np.median(xs)) if xs else None
+
+
 def overall(results: list[dict]) -> dict:
   """The figures over all rows, and the lift rate with and without a pinch."""
   closed = [r["sad_closed_cm"] for r in results if r.get("sad_closed_cm") is not None]
@@ -305,6 +399,11 @@ def overall(results: list[dict]) -> dict:
           "fell_pct": pct([r["finite"] and r["rise_m"] <= -0.03 for r in results]),
           "lifted_pct_pushed": pct([r["lifted"] for r in results if _pushed(r)]),
           "lifted_pct_not_pushed": pct([r["lifted"] for r in results if not _pushed(r)]),
+          # hand geoms inside the object at the pose (before any motion)
+          "pen_tip_over_5mm_pct": pct([(r.get("pen_tip_mm") or 0.0) > 5.0 for r in results]),
+          "pen_hand_over_5mm_pct": pct([(r.get("pen_hand_mm") or 0.0) > 5.0 for r in results]),
+          "median_pen_tip_mm": _median(results, "pen_tip_mm"),
+          "median_pen_hand_mm": _median(results, "pen_hand_mm"),
           "lifted_pct_opposed": pct(pinch), "rows_opposed": len(pinch),
           "lifted_pct_not_opposed": pct(other), "rows_not_opposed": len(other)}
 
@@ -337,7 +436,9 @@ def markdown(table: dict, total: dict, a) -> str:
   lines = [f"# Open-loop lifts from the pseudo poses ({poses}, MuJoCo C)", "",
            f"max_extent {a.max_extent or 'as made'}, squeeze {a.squeeze}, "
            f"rise {a.rise} m, lifted = rose >= {a.lifted} m; phases "
-           f"{a.seconds[0]}/{a.seconds[1]}/{a.seconds[2]} s.", "",
+           f"{a.seconds[0]}/{a.seconds[1]}/{a.seconds[2]} s; approach "
+           f"{a.approach} m back along the palm normal, finger preshape "
+           f"{a.preshape} during the descent.", "",
            "Thumb opposed: thumb_opposition > 0.5, the pose's thumb and other "
            "fingers on surfaces facing away from each other (a pinch).", "",
            f"All {total['rows']} rows: thumb opposed {f(total['thumb_opposed_pct'])} %, "
@@ -355,6 +456,11 @@ def markdown(table: dict, total: dict, a) -> str:
            f"{f(total['lifted_pct_not_pushed'])} % of the others; "
            f"the lift starts from "
            f"{'where the wrist stands' if a.rise_from_wrist else 'the pose height'}.", "",
+           f"At the pose, before any motion, the fingertip bodies' geoms are "
+           f"more than 5 mm inside the object in {f(total['pen_tip_over_5mm_pct'])} % "
+           f"of rows (median deepest {f(total['median_pen_tip_mm'])} mm), the other "
+           f"hand bodies' in {f(total['pen_hand_over_5mm_pct'])} % (median "
+           f"{f(total['median_pen_hand_mm'])} mm).", "",
            "| category:part | rows | thumb opposed % | >= 2 fingertips on it, closed % "
            "| lifted % | lifted with SAD < 4 cm % | median SAD of lifts (cm) |",
            "|---|---|---|---|---|---|---|"]
@@ -389,6 +495,19 @@ def main(argv=None) -> int:
     return 2
   done_file = a.out_dir / "rows.jsonl"
   done = {}
+  # rows kept under other settings would be mixed into this run's table
+  settings = {k: (str(v) if isinstance(v, pathlib.Path) else v)
+              for k, v in vars(a).items() if k not in ("out_dir", "trace", "names",
+                                                       "categories", "parts", "per_group")}
+  settings_file = a.out_dir / "settings.json"
+  if done_file.exists() and settings_file.exists():
+    kept = json.loads(settings_file.read_text())
+    if kept != settings:
+      changed = sorted(k for k in set(kept) | set(settings) if kept.get(k) != settings.get(k))
+      print(f"pseudo_pose_lift: {a.out_dir} holds rows made with other settings "
+            f"({', '.join(changed)}); use another OUT_DIR", file=sys.stderr)
+      return 2
+  io.write_json(settings_file, settings)
   if done_file.exists():
     for line in done_file.read_text().splitlines():
       r = json.loads(line)

@@ -113,6 +113,34 @@ def test_satisfied_target_gives_zero_step(allegro_problem):
   np.testing.assert_allclose(h1, h_star, atol=2e-5)
 
 
+def test_tip_offset_puts_the_pads_out_along_the_normals(allegro_problem):
+  # Contact points d inside the reachable tips along random normals: with
+  # tip_offset d the pads converge onto the true tips (the points moved out by
+  # d n), and the targets are the points plus d n.
+  kin, h_star, tips, masks, _, _ = allegro_problem
+  f, d = kin.n_fingers, 0.006
+  rng = np.random.default_rng(8)
+  nrm = rng.normal(size=tips.shape)
+  nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+  pts = (tips - d * nrm * (np.arange(len(tips)) < f)[:, None]).astype(np.float32)
+  pts, nrm = jnp.asarray(pts), jnp.asarray(nrm, jnp.float32)
+  y, has = solver.nearest_targets(jnp.asarray(tips[:f]), pts, masks, nrm, d)
+  np.testing.assert_allclose(np.asarray(y), tips[:f], atol=1e-6)
+  assert np.all(np.asarray(has))
+  params = solver.SolverParams(iterations=50, tip_offset=d)
+  valid = jnp.arange(len(tips)) < f
+  h0 = h_star.copy()
+  h0[6:] = np.clip(h0[6:] - 0.1, kin.lower[6:], kin.upper[6:])
+  out = jax.jit(lambda h: solver.solve(kin, h, pts, nrm, valid, masks, params))(h0)
+  got = _c_points(kin, np.asarray(out["h"], np.float64))[0][kin.tip_slice]
+  assert np.max(np.linalg.norm(got - tips[:f], axis=1)) < 1e-3
+  # the paper's objective (offset 0) puts the pads on the points instead
+  out0 = jax.jit(lambda h: solver.solve(kin, h, pts, nrm, valid, masks,
+                                        solver.SolverParams(iterations=50)))(h0)
+  got0 = _c_points(kin, np.asarray(out0["h"], np.float64))[0][kin.tip_slice]
+  assert np.max(np.linalg.norm(got0 - np.asarray(pts)[:f], axis=1)) < 1e-3
+
+
 def test_limits_never_violated(allegro_problem):
   kin, _, pts, masks, solve, _ = allegro_problem
   rng = np.random.default_rng(5)

@@ -120,3 +120,46 @@ def test_trace_line_names_the_hand_bodies_touching_the_object():
   d.qpos[0] = 0.2  # the pad lifted clear
   mujoco.mj_forward(m, d)
   assert ppl.trace_line(m, d, idx, obj_q, 0, "lift", 1.0).endswith("touching: -")
+
+
+def test_descent_waypoints_back_off_along_the_palm_normal():
+  start = np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0])
+  goal = np.array([0.1, 0.0, 0.2, 0.0, np.pi / 2, 0.0])  # Ry(90 deg): normal +x
+  np.testing.assert_allclose(ppl.approach_direction(goal), [1.0, 0.0, 0.0], atol=1e-6)
+  assert len(ppl.descent_waypoints(start, goal, 0.0)) == 2
+  _, over, pre, end = ppl.descent_waypoints(start, goal, 0.05)
+  np.testing.assert_allclose(pre[:3], [0.05, 0.0, 0.2], atol=1e-6)  # 5 cm back
+  np.testing.assert_allclose(over[:3], [0.05, 0.0, 0.5], atol=1e-6)  # at start height
+  np.testing.assert_allclose(end, goal)
+  legs = [start, over, pre, goal]
+  np.testing.assert_allclose(ppl.along_waypoints(legs, 0.0), start)
+  np.testing.assert_allclose(ppl.along_waypoints(legs, 0.5), 0.5 * (over + pre))
+  np.testing.assert_allclose(ppl.along_waypoints(legs, 1.0), goal)
+
+
+def test_pose_penetration_finds_the_deepest_hand_geom_and_skips_the_table():
+  """A two-geom 'hand' (a fingertip and a palm body) over a box object."""
+  m = mujoco.MjModel.from_xml_string("""
+  <mujoco><worldbody><geom type="plane" size="1 1 .1"/>
+    <body name="obj" pos="0 0 .05"><freejoint/><geom type="box" size=".05 .05 .05"/></body>
+    <body name="wrist"><joint type="slide" axis="1 0 0"/><joint type="slide" axis="0 1 0"/>
+      <joint type="slide" axis="0 0 1"/><joint axis="1 0 0"/><joint axis="0 1 0"/>
+      <joint axis="0 0 1"/><geom name="palm" size=".01" pos="0 0 .1"/>
+      <body name="tip"><joint name="f" type="slide" axis="0 0 1"/>
+        <geom size=".01" pos=".03 0 .1"/><site name="pad" pos=".03 0 .1"/></body>
+    </body></worldbody></mujoco>""")
+  idx = types.SimpleNamespace(object_body=m.body("obj").id, wrist_qpos=np.arange(7, 13),
+                              finger_qpos=np.array([13]),
+                              fingertip_sites=np.array([m.site("pad").id]))
+  qpos = np.zeros(m.nq)
+  qpos[:7] = [0, 0, 0.05, 1, 0, 0, 0]
+  # wrist at the object's origin + (0, 0, 0.003): the palm sphere (z 0.103,
+  # r 0.01) is 7 mm into the box top (z 0.1 world); the tip lowered 2 cm more
+  tip, hand = ppl.pose_penetration(m, idx, qpos, np.array([0, 0, -0.047, 0, 0, 0.0]),
+                                   np.array([-0.02]))
+  assert hand == pytest.approx(0.007, abs=1e-4)
+  assert tip == pytest.approx(0.027, abs=1e-4)
+  # beside the object, palm and tip 1 and 3 cm into the table: not counted
+  tip, hand = ppl.pose_penetration(m, idx, qpos, np.array([0.3, 0, -0.15, 0, 0, 0.0]),
+                                   np.array([-0.02]))
+  assert (tip, hand) == (0.0, 0.0)

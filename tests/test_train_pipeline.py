@@ -174,6 +174,14 @@ def _objects_stage_overrides(monkeypatch, tmp_path, cfg, maker: str) -> dict:
   return seen
 
 
+def test_tip_offset_enters_the_ik_fingerprint_only_when_on():
+  off = config.load("cpu-smoke")
+  on = config.load("cpu-smoke", ["ik.tip_offset=0.005"])
+  assert "tip_offset" not in pipeline.stage_inputs("ik", off)["ik"]
+  assert pipeline.fingerprints(on)["objects"] == pipeline.fingerprints(off)["objects"]
+  assert pipeline.fingerprints(on)["ik"] != pipeline.fingerprints(off)["ik"]
+
+
 def test_native_import_size_reaches_the_importer_and_the_fingerprint(monkeypatch, tmp_path):
   off = config.load("cpu-smoke", [f"objects.import_dir={str(tmp_path)!r}"])
   on = config.load("cpu-smoke", [f"objects.import_dir={str(tmp_path)!r}",

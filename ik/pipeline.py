@@ -9,8 +9,9 @@
     theta (M, n_joints)       finger joints, the pseudo-pose label theta*
     wrist_pos (M, 3)          wrist slides (= palm-site position, object frame)
     wrist_rot (M, 3)          wrist hinge angles (intrinsic X-Y-Z)
-    residual (M,)             RMS fingertip-to-region distance (m) at h
+    residual (M,)             RMS fingertip-to-target distance (m) at h
     fingertip_targets (M, F, 3)  nearest region point of each finger at h
+                              (moved out along its normal by `tip_offset`)
     fingertips (M, F, 3)      fingertip pad positions at h
     h0 (M, nq)                the initial pose
     status (M,) int8          0 ok, 1 empty map, 2 single point, 3 collinear
@@ -88,6 +89,15 @@ def default_config() -> config_lib.ConfigDict:
 
 # Config keys of this stage that are not solver settings.
 _NOT_SOLVER = ("batch_size", "object_sdf", "sdf_resolution")
+# Options added after runs were made: left out of fingerprints at their "off"
+# default, so those runs' pseudo poses stay cached.
+_OFF_WHEN_UNSET = ("tip_offset",)
+
+
+def fingerprint_config(cfg: config_lib.ConfigDict) -> dict:
+  """The IK config as fingerprints see it (`_OFF_WHEN_UNSET` keys dropped at 0)."""
+  return {k: v for k, v in cfg.to_dict().items()
+          if not (k in _OFF_WHEN_UNSET and not v)}
 
 
 def solver_params(cfg: config_lib.ConfigDict):
@@ -268,7 +278,7 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     if "object_index" not in maps:
       raise ValueError(f"{maps_path}: object_sdf needs the array 'object_index'")
     objects_sha = io.file_sha256(pathlib.Path(objects_dir) / "manifest.json")
-  fp = io.tree_fingerprint(in_sha, spec.name, spec.mjcf, cfg.to_dict(), "ik-v1",
+  fp = io.tree_fingerprint(in_sha, spec.name, spec.mjcf, fingerprint_config(cfg), "ik-v1",
                            *([objects_sha] if objects_sha else []))
   out_path = out_dir / OUT_FILE
   man_path = out_dir / "manifest.json"

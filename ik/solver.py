@@ -24,9 +24,10 @@ on, both are off (the plain clipped step those terms were tuned with).
 Fingers whose region is empty contribute zero rows (zero residual, zero step).
 
 Fingertip standoff (`tip_offset` > 0, off by default): each target is the
-chosen point moved `tip_offset` out along its normal, y + d n_y, so the pad
-site (inside the distal geom) ends where the geom's surface meets the object
-rather than the site itself; `residual` is then measured to the moved targets.
+chosen point moved `tip_offset` out along its normal, y + d n_y. The pad site
+is on the distal geom's surface, but nothing here turns the pad to face the
+surface, so the rest of the fingertip geom can lie inside the object; the
+offset keeps it further out. `residual` is then measured to the moved targets.
 
 Optional terms beyond the paper's objective, off by default, judged against the
 local tangent plane of the nearest contact point y (normal n_y) of a hand point s:
@@ -75,10 +76,10 @@ class SolverParams:
   limit_passes: int = 1        # active-set re-solves for joints hitting limits
   wrist_weight: float = 0.5    # W on the 6 wrist DoF (1 = plain DLS)
   standoff: float = 0.01       # init fingertip clearance (m)
-  # Fingertip targets this far out along the contact normal (m). The pad sites
-  # lie inside the distal geoms (Shadow: about 5 mm under the capsule's
-  # surface), so a pad on the surface puts the fingertip into the object;
-  # 0 = the paper's objective (pads on the contact points).
+  # Fingertip targets this far out along the contact normal (m). The pad's
+  # orientation is free, so with the pad site on the surface the rest of the
+  # fingertip geom can be inside the object; 0 = the paper's objective (pads
+  # on the contact points).
   tip_offset: float = 0.0
   keepout_weight: float = 0.0  # palm keep-out rows; 0 = off
   keepout_margin: float = 0.005

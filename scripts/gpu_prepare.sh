@@ -3,8 +3,8 @@
 #   .whl/ .wc0/       Python 3.12 wheels (the device has no package index)
 #   .wc1 .wc2 .wc3 .wc5  warp-lang split in four chunks (+ warp.md5 in .wc5)
 #   .wc4              coacd, pyopengl, embreex, mink (+ daqp, qpsolvers): carried
-#                     in a chunk call only when a job needs them
-#                     when a job needs them (videos, an objects stage)
+#                     in a chunk call only when a job needs them (videos,
+#                     an objects stage)
 #   runs/gpu          the gpu preset's objects, contact maps and pseudo poses,
 #                     trimmed for the transfer (scripts/pack_run.sh)
 #   runs/gpu_cut, runs/gpu_split   the box-split experiment (below)
@@ -39,7 +39,7 @@ if [ ! -d .whl ]; then
     warp-lang==1.19.0 coacd embreex
   # what training does not need goes to .wc0 (the peer bench) and with the chunks
   mv .whl/playground-* .whl/lxml-* .whl/glfw-* .whl/flask* .whl/mediapy-* .whl/imageio-* .wc0/
-  # kept apart so that each warp chunk + the tree (10 MB) stays under 64 MiB
+  # kept apart so that each warp chunk + the tree (18 MiB) stays under 64 MiB
   mv .whl/coacd-* .whl/pyopengl-* .whl/embreex-* .wc4/
   # the IK peer (gpu_jobs.sh ik); not in .wc1: with the tree at 13.7 MB (the
   # fifteenth session) .wc1 plus them passed the 64 MiB a call carries

@@ -16,7 +16,7 @@ For each selected bank row of a run, with no policy:
      (`--rise-from-wrist`: from where the wrist stands, which is above it when
      the object stopped the hand; the row's `stalled_cm`), then holds.
 It reports per (category, part) how often the object rose by at least
-`--lifted` metres, and how far the touching fingertips ended from the
+`--lifted` metres with the hand touching it at the end, and how far the touching fingertips ended from the
 requested part (SAD: fingertips whose bodies touch the object; 4 cm is ISR's
 threshold). The pseudo poses ignore collisions (ik/README.md), so this is a
 lower bound on what a grasp near them can do, not on what the hand can do;
@@ -25,7 +25,7 @@ a high rate says the requested part is liftable by this hand at this size.
 Usage: .venv/bin/python scripts/pseudo_pose_lift.py RUN_DIR OUT_DIR
           [--categories kettle mug] [--parts handle] [--max-extent 0.15]
           [--per-group 6] [--squeeze 0.6] [--rise 0.15] [--rise-from-wrist]
-          [--approach 0.08] [--preshape 0.5]
+          [--approach 0.08] [--preshape 0.5] [--opt cone=1 impratio=10]
           [--names mug_0000#1 --trace]   # one row, step by step
 Writes OUT_DIR/pseudo_pose_lift.{json,md} (atomically); rows are resumed from
 OUT_DIR/rows.jsonl, so an interrupted run continues where it stopped.
@@ -82,6 +82,10 @@ def parse_args(argv=None):
   p.add_argument("--trace", action="store_true",
                  help="print each row's object position, wrist height and the hand "
                       "bodies touching the object every 0.1 s (use with --names)")
+  p.add_argument("--opt", nargs="*", default=[], metavar="KEY=VALUE",
+                 help="MuJoCo option overrides for the C rollout, e.g. cone=1 "
+                      "(elliptic) impratio=10 iterations=20 (the env's own "
+                      "physics is unchanged)")
   p.add_argument("--names", nargs="*", default=[],
                  help="only these bank rows, by name (mug_0000#1)")
   p.add_argument("--lifted", type=float, default=0.05,
@@ -101,7 +105,28 @@ def parse_args(argv=None):
     p.error(f"--preshape {a.preshape}: must be in [0, 1]")
   if a.approach < 0:
     p.error(f"--approach {a.approach}: must be >= 0")
+  try:
+    a.opt = dict(parse_option(kv) for kv in a.opt)
+  except ValueError as e:
+    p.error(f"--opt: {e}")
   return a
+
+
+def parse_option(kv: str) -> tuple[str, float]:
+  """'cone=1' -> ('cone', 1.0), for a numeric field of mujoco.MjOption."""
+  key, sep, value = kv.partition("=")
+  probe = mujoco.MjModel.from_xml_string("<mujoco/>").opt
+  if not sep or not hasattr(probe, key) or not isinstance(getattr(probe, key), (int, float)):
+    raise ValueError(f"{kv!r} is not KEY=VALUE for a numeric MjOption field")
+  number = float(value)
+  if isinstance(getattr(probe, key), int) and not number.is_integer():
+    raise ValueError(f"{kv!r}: MjOption.{key} is an integer field")
+  return key, number
+
+
+def apply_options(m: mujoco.MjModel, options: dict[str, float]) -> None:
+  for key, value in options.items():
+    setattr(m.opt, key, type(getattr(m.opt, key))(value))
 
 
 def load_env(a) -> lift.LiftEnv:
@@ -148,6 +173,15 @@ def touching_tips(m: mujoco.MjModel, d: mujoco.MjData, tip_bodies: np.ndarray,
       if {b1, b2} == {tb, object_body}:
         touch[f] = True
   return touch
+
+
+def hand_holds(m: mujoco.MjModel, d: mujoco.MjData, object_body: int) -> bool:
+  """Some body other than the world (the table) touches the object this step."""
+  for c in d.contact[:d.ncon]:
+    b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+    if object_body in (b1, b2) and 0 not in (b1, b2):
+      return True
+  return False
 
 
 def trace_line(m: mujoco.MjModel, d: mujoco.MjData, idx, obj_q: int, z_ctrl: int,
@@ -231,6 +265,7 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   """One open-loop grasp of bank row `row` from reset state `state` (one world)."""
   idx = env.index
   m = env.mj_model_for_row(row)
+  apply_options(m, a.opt)
   d = mujoco.MjData(m)
   d.qpos[:] = np.asarray(state.data.qpos, np.float64)
   d.ctrl[:] = np.asarray(state.data.ctrl, np.float64)
@@ -315,8 +350,10 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
     return not_finite
   z_end = float(d.qpos[obj_q + 2])
   touching, sad = touch_and_sad()
+  # an object thrown up by an unstable contact is not lifted
+  held = hand_holds(m, d, idx.object_body)
   return {"row": row, "finite": True, "rise_m": z_end - float(obj0[2]),
-          "lifted": bool(z_end - float(obj0[2]) >= a.lifted),
+          "held": held, "lifted": bool(held and z_end - float(obj0[2]) >= a.lifted),
           "touching_closed": touching_closed, "sad_closed_cm": sad_closed,
           "touching": touching, "sad_cm": sad, "stalled_cm": stalled_cm,
           "pushed_cm": pushed_cm, "pen_tip_mm": 1000 * pen_tip,
@@ -438,7 +475,8 @@ def markdown(table: dict, total: dict, a) -> str:
            f"rise {a.rise} m, lifted = rose >= {a.lifted} m; phases "
            f"{a.seconds[0]}/{a.seconds[1]}/{a.seconds[2]} s; approach "
            f"{a.approach} m back along the palm normal, finger preshape "
-           f"{a.preshape} during the descent.", "",
+           f"{a.preshape} during the descent"
+           + (f"; MuJoCo options {a.opt}" if a.opt else "") + ".", "",
            "Thumb opposed: thumb_opposition > 0.5, the pose's thumb and other "
            "fingers on surfaces facing away from each other (a pinch).", "",
            f"All {total['rows']} rows: thumb opposed {f(total['thumb_opposed_pct'])} %, "
@@ -472,6 +510,36 @@ def markdown(table: dict, total: dict, a) -> str:
   return "\n".join(lines) + "\n"
 
 
+SETTINGS_FILE = "settings.json"
+# Arguments that choose rows or print; a row's result does not depend on them.
+_NOT_SETTINGS = ("out_dir", "trace", "names", "categories", "parts", "per_group")
+
+
+def run_settings(a) -> dict:
+  """The arguments a row's result depends on, as JSON gives them back."""
+  return json.loads(json.dumps({k: (str(v) if isinstance(v, pathlib.Path) else v)
+                                for k, v in vars(a).items() if k not in _NOT_SETTINGS}))
+
+
+def resume_problem(out_dir: pathlib.Path, settings: dict) -> str | None:
+  """Why OUT_DIR's kept rows cannot be resumed under `settings` (None: they can).
+
+  Rows kept under other settings, or by the script before it recorded its
+  settings (rows judged without the hand-on-object check, no penetration),
+  would be mixed into this run's table."""
+  rows = out_dir / "rows.jsonl"
+  if not rows.exists() or not rows.read_text().strip():
+    return None
+  kept_file = out_dir / SETTINGS_FILE
+  if not kept_file.exists():
+    return f"{rows} was written by an older version of this script (no {SETTINGS_FILE})"
+  kept = json.loads(kept_file.read_text())
+  changed = sorted(k for k in set(kept) | set(settings) if kept.get(k) != settings.get(k))
+  if changed:
+    return f"{out_dir} holds rows made with other settings ({', '.join(changed)})"
+  return None
+
+
 def main(argv=None) -> int:
   a = parse_args(argv)
   a.out_dir.mkdir(parents=True, exist_ok=True)
@@ -495,19 +563,11 @@ def main(argv=None) -> int:
     return 2
   done_file = a.out_dir / "rows.jsonl"
   done = {}
-  # rows kept under other settings would be mixed into this run's table
-  settings = {k: (str(v) if isinstance(v, pathlib.Path) else v)
-              for k, v in vars(a).items() if k not in ("out_dir", "trace", "names",
-                                                       "categories", "parts", "per_group")}
-  settings_file = a.out_dir / "settings.json"
-  if done_file.exists() and settings_file.exists():
-    kept = json.loads(settings_file.read_text())
-    if kept != settings:
-      changed = sorted(k for k in set(kept) | set(settings) if kept.get(k) != settings.get(k))
-      print(f"pseudo_pose_lift: {a.out_dir} holds rows made with other settings "
-            f"({', '.join(changed)}); use another OUT_DIR", file=sys.stderr)
-      return 2
-  io.write_json(settings_file, settings)
+  problem = resume_problem(a.out_dir, run_settings(a))
+  if problem:
+    print(f"pseudo_pose_lift: {problem}; use another OUT_DIR", file=sys.stderr)
+    return 2
+  io.write_json(a.out_dir / SETTINGS_FILE, run_settings(a))
   if done_file.exists():
     for line in done_file.read_text().splitlines():
       r = json.loads(line)

@@ -1,5 +1,6 @@
 """scripts/pseudo_pose_lift.py: row selection, servo targets, the table."""
 import importlib.util
+import json
 import pathlib
 import types
 
@@ -159,7 +160,51 @@ def test_pose_penetration_finds_the_deepest_hand_geom_and_skips_the_table():
                                    np.array([-0.02]))
   assert hand == pytest.approx(0.007, abs=1e-4)
   assert tip == pytest.approx(0.027, abs=1e-4)
-  # beside the object, palm and tip 1 and 3 cm into the table: not counted
-  tip, hand = ppl.pose_penetration(m, idx, qpos, np.array([0.3, 0, -0.15, 0, 0, 0.0]),
-                                   np.array([-0.02]))
+  # the object sunk 1 cm into the table, the hand clear of it: the
+  # object-table contact is not counted
+  sunk = qpos.copy()
+  sunk[2] = 0.04
+  tip, hand = ppl.pose_penetration(m, idx, sunk, np.array([0, 0, 0.2, 0, 0, 0.0]),
+                                   np.array([0.0]))
   assert (tip, hand) == (0.0, 0.0)
+
+
+def test_option_overrides_parse_and_apply():
+  assert ppl.parse_option("cone=1") == ("cone", 1.0)
+  for bad in ("cone", "no_such_field=1", "gravity=1", "cone=1.5"):  # gravity: a vector
+    with pytest.raises(ValueError, match="MjOption"):
+      ppl.parse_option(bad)
+  m = mujoco.MjModel.from_xml_string("<mujoco/>")
+  ppl.apply_options(m, {"cone": 1.0, "impratio": 10.0})
+  assert m.opt.cone == 1 and m.opt.impratio == 10.0
+
+
+def test_hand_holds_needs_a_hand_body_on_the_object():
+  m = mujoco.MjModel.from_xml_string("""
+  <mujoco><worldbody><geom type="plane" size="1 1 .1"/>
+    <body name="obj" pos="0 0 .05"><freejoint/><geom type="box" size=".05 .05 .05"/></body>
+    <body name="palm" pos="0 0 .2"><joint type="slide" axis="0 0 1"/><geom size=".01"/></body>
+  </worldbody></mujoco>""")
+  d = mujoco.MjData(m)
+  mujoco.mj_forward(m, d)
+  assert not ppl.hand_holds(m, d, m.body("obj").id)  # on the table only
+  d.qpos[7] = -0.105  # the palm sphere's centre 5 mm under the box top
+  mujoco.mj_forward(m, d)
+  assert ppl.hand_holds(m, d, m.body("obj").id)
+
+
+def test_resume_needs_the_same_settings(tmp_path):
+  a = ppl.parse_args([str(_PATH.parent), str(tmp_path)])
+  settings = ppl.run_settings(a)
+  assert ppl.resume_problem(tmp_path, settings) is None  # nothing kept yet
+  (tmp_path / "rows.jsonl").write_text('{"row": 0}\n')
+  assert "older version" in ppl.resume_problem(tmp_path, settings)
+  (tmp_path / ppl.SETTINGS_FILE).write_text(json.dumps(settings))
+  # the defaults (a tuple for --seconds) survive the JSON round trip
+  assert ppl.resume_problem(tmp_path, ppl.run_settings(a)) is None
+  # rows are chosen, not made, by these: a resume may change them
+  more = ppl.parse_args([str(_PATH.parent), str(tmp_path), "--per-group", "2",
+                         "--categories", "mug"])
+  assert ppl.resume_problem(tmp_path, ppl.run_settings(more)) is None
+  other = ppl.parse_args([str(_PATH.parent), str(tmp_path), "--approach", "0.05"])
+  assert "approach" in ppl.resume_problem(tmp_path, ppl.run_settings(other))

@@ -178,6 +178,10 @@ def test_tip_offset_enters_the_ik_fingerprint_only_when_on():
   off = config.load("cpu-smoke")
   on = config.load("cpu-smoke", ["ik.tip_offset=0.005"])
   assert "tip_offset" not in pipeline.stage_inputs("ik", off)["ik"]
+  # the IK stage's own manifest fingerprint (second-grasp ik) sees the same
+  from second_grasp_jax.ik import pipeline as ik_pipeline
+  assert "tip_offset" not in ik_pipeline.fingerprint_config(off.ik)
+  assert ik_pipeline.fingerprint_config(on.ik)["tip_offset"] == 0.005
   assert pipeline.fingerprints(on)["objects"] == pipeline.fingerprints(off)["objects"]
   assert pipeline.fingerprints(on)["ik"] != pipeline.fingerprints(off)["ik"]
 

@@ -96,12 +96,8 @@ def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
     return {"contact": cfg.contact.to_dict(),
             "points": cfg.guidance.contact_points}
   if stage == "ik":
-    # Options at their "off" default are left out (runs made before them keep
-    # their fingerprints).
-    off_when_unset = ("tip_offset",)
-    return {"hand": cfg.hand,
-            "ik": {k: v for k, v in cfg.ik.to_dict().items()
-                   if not (k in off_when_unset and not v)}}
+    from second_grasp_jax.ik import pipeline as ik_pipeline
+    return {"hand": cfg.hand, "ik": ik_pipeline.fingerprint_config(cfg.ik)}
   if stage == "train":
     from second_grasp_jax.train import envio
     inputs = {k: cfg[k].to_dict() for k in ("env", "guidance", "ppo", "network")}

@@ -16,9 +16,9 @@ For each selected bank row of a run, with no policy:
      (`--rise-from-wrist`: from where the wrist stands, which is above it when
      the object stopped the hand; the row's `stalled_cm`), then holds.
 It reports per (category, part) how often the object rose by at least
-`--lifted` metres with the hand touching it at the end, and how far the touching fingertips ended from the
-requested part (SAD: fingertips whose bodies touch the object; 4 cm is ISR's
-threshold). The pseudo poses ignore collisions (ik/README.md), so this is a
+`--lifted` metres with the hand touching it at the end, and how far the
+touching fingertips ended from the requested part (SAD: fingertips whose
+bodies touch the object; 4 cm is ISR's threshold). The pseudo poses ignore collisions (ik/README.md), so this is a
 lower bound on what a grasp near them can do, not on what the hand can do;
 a high rate says the requested part is liftable by this hand at this size.
 
@@ -309,7 +309,6 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
     return True
 
   legs = descent_waypoints(wrist_start, wrist_goal, a.approach)
-
   preshaped = open_ + a.preshape * (closed - open_)
 
   def descend(u):
@@ -563,11 +562,12 @@ def main(argv=None) -> int:
     return 2
   done_file = a.out_dir / "rows.jsonl"
   done = {}
-  problem = resume_problem(a.out_dir, run_settings(a))
+  settings = run_settings(a)
+  problem = resume_problem(a.out_dir, settings)
   if problem:
     print(f"pseudo_pose_lift: {problem}; use another OUT_DIR", file=sys.stderr)
     return 2
-  io.write_json(a.out_dir / SETTINGS_FILE, run_settings(a))
+  io.write_json(a.out_dir / SETTINGS_FILE, settings)
   if done_file.exists():
     for line in done_file.read_text().splitlines():
       r = json.loads(line)

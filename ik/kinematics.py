@@ -2,8 +2,10 @@
 
 A `HandKinematics` holds an MJX model of one hand (from `second_grasp_jax.hands`)
 and a static table of points rigidly attached to bodies: the fingertip pad sites,
-the palm site, and optionally surface samples of the collision geoms (for the
-coverage metric and the keep-out term). Traced code only indexes these arrays.
+the palm site, optionally surface samples of the collision geoms (for the
+coverage metric and the keep-out term), and one "core" point per fingertip
+(`fingertip_cores`, for the IK's pad-facing rows). Traced code only indexes
+these arrays.
 
 Positions come from `mjx.kinematics`; the Jacobian of a point p on body b is the
 MJX/MuJoCo one (`mj_jac`): column j is `xaxis_j x (p - xanchor_j)` for a hinge and
@@ -37,8 +39,9 @@ class HandKinematics:
     chain: (P, nq) float32, 1 where joint j moves point p.
     is_hinge: (nq,) bool.
     tip_slice, palm_index: rows of fingertips (F) and of the palm site in the
-      point table; inner-surface samples (`contact_slice`) and surface samples
-      (`surface_slice`) follow.
+      point table; inner-surface samples (`contact_slice`), surface samples
+      (`surface_slice`) and the fingertip cores (`core_slice`, F) follow.
+    tip_depth: (F,) float32 distance from each pad site to its core point.
     lower, upper: (nq,) joint limits.
   """
   spec: HandSpec
@@ -52,6 +55,8 @@ class HandKinematics:
   palm_index: int
   contact_slice: slice
   surface_slice: slice
+  core_slice: slice
+  tip_depth: np.ndarray
   lower: np.ndarray
   upper: np.ndarray
 
@@ -137,6 +142,62 @@ def sample_geom_surface(m: mujoco.MjModel, n_points: int, seed: int = 0
   return body, local.astype(np.float32), normal.astype(np.float32)
 
 
+def _surface_normal_and_depth(m: mujoco.MjModel, g: int, p: np.ndarray
+                              ) -> tuple[float, np.ndarray, float]:
+  """Signed distance of body-frame point p to geom g, its outward normal there
+  (body frame), and the geom's depth below its surface along that normal
+  (sphere / capsule: the radius; box: the half-size across the face)."""
+  rot = np.zeros(9)
+  mujoco.mju_quat2Mat(rot, m.geom_quat[g])
+  rot = rot.reshape(3, 3)
+  q = rot.T @ (p - m.geom_pos[g])                 # geom frame
+  t, s = int(m.geom_type[g]), m.geom_size[g]
+  sphere, capsule = int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+  if t in (sphere, capsule):
+    half = s[1] if t == capsule else 0.0
+    axis_point = np.array([0.0, 0.0, np.clip(q[2], -half, half)])
+    v = q - axis_point
+    n = v / max(np.linalg.norm(v), 1e-9)
+    return float(np.linalg.norm(v) - s[0]), rot @ n, float(s[0])
+  if t == int(mujoco.mjtGeom.mjGEOM_BOX):
+    k = int(np.argmax(np.abs(q) / s[:3]))         # the face the point is on
+    n = np.zeros(3)
+    n[k] = np.sign(q[k]) or 1.0
+    return float(abs(q[k]) - s[k]), rot @ n, float(s[k])
+  raise ValueError(f"fingertip geom {g} has unsupported type {t}")
+
+
+def fingertip_cores(m: mujoco.MjModel, site_ids: list[int]
+                    ) -> tuple[np.ndarray, np.ndarray]:
+  """A point inside each fingertip, straight below its pad site.
+
+  For the collision geom of the site's body whose surface is nearest the site,
+  core = site - depth * n, n the geom's outward normal at the site and depth
+  its radius (sphere, capsule) or half-thickness across the face (box). The
+  pad faces a surface point y with normal n_y when the site is on y and the
+  core on y + depth * n_y: then that geom touches the surface there instead of
+  lying behind it.
+
+  Returns:
+    local: (F, 3) float32 core positions in the site bodies' frames;
+    depth: (F,) float32.
+  """
+  local, depth = [], []
+  for sid in site_ids:
+    b = int(m.site_bodyid[sid])
+    p = np.asarray(m.site_pos[sid], np.float64)
+    geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b
+             and (m.geom_contype[g] or m.geom_conaffinity[g])]
+    if not geoms:
+      raise ValueError(f"fingertip site {m.site(sid).name!r} has no collision "
+                       "geom on its body")
+    fits = [_surface_normal_and_depth(m, g, p) for g in geoms]
+    dist, n, d = min(fits, key=lambda f: abs(f[0]))
+    local.append(p - d * n)
+    depth.append(d)
+  return np.asarray(local, np.float32), np.asarray(depth, np.float32)
+
+
 def inner_surface_samples(spec: HandSpec, m: mujoco.MjModel, n_points: int,
                           seed: int = 0, min_cos: float = 0.3
                           ) -> tuple[np.ndarray, np.ndarray]:
@@ -175,7 +236,7 @@ def make_kinematics(spec: HandSpec, n_surface: int = 0, n_contact: int = 0,
 
   Point table rows: F fingertip pads, the palm site, n_contact inner-surface
   samples (`inner_surface_samples`, for the contact term), n_surface area-uniform
-  surface samples (for coverage).
+  surface samples (for coverage), F fingertip cores (`fingertip_cores`).
 
   Args:
     spec: from `hands.load`.
@@ -200,6 +261,10 @@ def make_kinematics(spec: HandSpec, n_surface: int = 0, n_contact: int = 0,
     body = np.concatenate([body, sb])
     local = np.concatenate([local, sl])
   f = spec.n_fingers
+  core_local, tip_depth = fingertip_cores(m, site_ids[:f])
+  n_rows = len(body)
+  body = np.concatenate([body, body[:f]])
+  local = np.concatenate([local, core_local])
   chain = _chain_mask(m, body)
   # qpos index = joint index for hinge/slide-only hands.
   if not np.array_equal(m.jnt_qposadr, np.arange(m.njnt)):
@@ -211,6 +276,7 @@ def make_kinematics(spec: HandSpec, n_surface: int = 0, n_contact: int = 0,
       tip_slice=slice(0, f), palm_index=f,
       contact_slice=slice(f + 1, f + 1 + n_contact),
       surface_slice=slice(f + 1 + n_contact, f + 1 + n_contact + n_surface),
+      core_slice=slice(n_rows, n_rows + f), tip_depth=tip_depth,
       lower=m.jnt_range[:, 0].astype(np.float32),
       upper=m.jnt_range[:, 1].astype(np.float32))
 

@@ -24,6 +24,9 @@ the longest side) instead of the contact map's tangent planes; that needs the
 objects folder the maps refer to (`objects_dir`, rows matched by the maps'
 `object_index`). A mesh that cannot be loaded or gridded gets a grid that is
 "far outside" everywhere (no surface rows for its maps, a warning naming it).
+With `proxy_surface` on, the map points are first moved onto the objects'
+collision proxies (`proxy_surface.py`; same objects folder; an object without
+readable proxies keeps its maps, with a warning); the manifest records how far.
 
 Rows are solved in chunks of `batch_size` (one jit compile, padded last chunk);
 each finished chunk is saved under `chunks/`, so an interrupted run resumes.
@@ -62,6 +65,12 @@ def default_config() -> config_lib.ConfigDict:
       # Fingertip targets lifted off the surface along the normal; 0 = off
       # (solver.SolverParams.tip_offset).
       "tip_offset": 0.0,
+      # Rows turning the fingertip pads to face the surface; 0 = off
+      # (solver.SolverParams.pad_facing_weight).
+      "pad_facing_weight": 0.0,
+      # Map points moved out along their normals onto the objects' collision
+      # proxies before the IK (ik/proxy_surface.py); needs the objects folder.
+      "proxy_surface": False,
       "keepout_weight": 0.0,
       "keepout_margin": 0.005,
       "keepout_radius": 0.05,
@@ -88,10 +97,10 @@ def default_config() -> config_lib.ConfigDict:
 
 
 # Config keys of this stage that are not solver settings.
-_NOT_SOLVER = ("batch_size", "object_sdf", "sdf_resolution")
+_NOT_SOLVER = ("batch_size", "object_sdf", "sdf_resolution", "proxy_surface")
 # Options added after runs were made: left out of fingerprints at their "off"
 # default, so those runs' pseudo poses stay cached.
-_OFF_WHEN_UNSET = ("tip_offset",)
+_OFF_WHEN_UNSET = ("tip_offset", "pad_facing_weight", "proxy_surface")
 
 
 def fingerprint_config(cfg: config_lib.ConfigDict) -> dict:
@@ -270,13 +279,14 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     manifest_in = io.read_json(maps_dir / "manifest.json")
   in_sha = io.file_sha256(maps_path)
   objects_sha = ""
-  if cfg.object_sdf:
+  if cfg.object_sdf or cfg.proxy_surface:
+    what = "object_sdf" if cfg.object_sdf else "proxy_surface"
     if objects_dir is None or not (pathlib.Path(objects_dir) / "manifest.json").exists():
-      raise ValueError(f"ik: object_sdf needs the objects folder the maps in "
+      raise ValueError(f"ik: {what} needs the objects folder the maps in "
                        f"{maps_dir} refer to (objects_dir={objects_dir!r} has no "
                        "manifest.json)")
     if "object_index" not in maps:
-      raise ValueError(f"{maps_path}: object_sdf needs the array 'object_index'")
+      raise ValueError(f"{maps_path}: {what} needs the array 'object_index'")
     objects_sha = io.file_sha256(pathlib.Path(objects_dir) / "manifest.json")
   fp = io.tree_fingerprint(in_sha, spec.name, spec.mjcf, fingerprint_config(cfg), "ik-v1",
                            *([objects_sha] if objects_sha else []))
@@ -289,6 +299,11 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     except (OSError, ValueError):
       pass
   t0 = time.time()
+  proxy_stats = None
+  if cfg.proxy_surface:
+    from second_grasp_jax.ik import proxy_surface
+    points, normals, proxy_stats = proxy_surface.proxy_surface_maps(
+        objects_dir, maps["object_index"], points, normals, valid)
   sdf = (lambda: object_sdf_grids(objects_dir, maps["object_index"],
                                   cfg.sdf_resolution)) if cfg.object_sdf else None
   arrays = solve_arrays(spec.name, points, normals, valid, cfg,
@@ -320,6 +335,7 @@ def run_ik(maps_dir, hand: str, out_dir=None,
       "residual_mm": {"mean": float(1000 * np.mean(arrays["residual"])),
                       "median": float(1000 * np.median(arrays["residual"]))},
       "seconds": elapsed,
+      **({"proxy_surface": proxy_stats} if proxy_stats else {}),
   })
   for p in (out_dir / "chunks").glob("chunk_*.npz"):
     p.unlink()

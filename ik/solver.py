@@ -29,6 +29,12 @@ is on the distal geom's surface, but nothing here turns the pad to face the
 surface, so the rest of the fingertip geom can lie inside the object; the
 offset keeps it further out. `residual` is then measured to the moved targets.
 
+Pad facing (`pad_facing_weight` > 0, off by default): 3 more rows per finger,
+w (c_f(h) - (y_f + (depth_f + tip_offset) n_y)), c_f the fingertip's core point
+(`kinematics.fingertip_cores`: depth_f straight below the pad site). With the
+pad on y_f this turns the pad to face the surface (its normal along n_y), so
+the fingertip geom touches the object at y_f instead of lying inside it.
+
 Optional terms beyond the paper's objective, off by default, judged against the
 local tangent plane of the nearest contact point y (normal n_y) of a hand point s:
 g = (s - y) . n_y, active only within `keepout_radius` of y:
@@ -81,6 +87,8 @@ class SolverParams:
   # fingertip geom can be inside the object; 0 = the paper's objective (pads
   # on the contact points).
   tip_offset: float = 0.0
+  # Weight of the pad-facing rows (module docstring); 0 = off (the paper).
+  pad_facing_weight: float = 0.0
   keepout_weight: float = 0.0  # palm keep-out rows; 0 = off
   keepout_margin: float = 0.005
   keepout_radius: float = 0.05
@@ -103,6 +111,12 @@ class SolverParams:
   finish_wrist_weight: float = 0.5
 
 
+def _nearest_index(tips, points, masks):
+  """(F,) index of each fingertip's nearest point within its region."""
+  d2 = jnp.sum((tips[:, None, :] - points[None, :, :]) ** 2, axis=-1)
+  return jnp.argmin(jnp.where(masks, d2, jnp.inf), axis=1)
+
+
 def nearest_targets(tips: jax.Array, points: jax.Array, masks: jax.Array,
                     normals: jax.Array | None = None, offset: float = 0.0
                     ) -> tuple[jax.Array, jax.Array]:
@@ -119,9 +133,7 @@ def nearest_targets(tips: jax.Array, points: jax.Array, masks: jax.Array,
     y: (F, 3) targets (the fingertip itself when the region is empty);
     has: (F,) bool, the region is non-empty.
   """
-  d2 = jnp.sum((tips[:, None, :] - points[None, :, :]) ** 2, axis=-1)
-  d2 = jnp.where(masks, d2, jnp.inf)
-  idx = jnp.argmin(d2, axis=1)
+  idx = _nearest_index(tips, points, masks)
   has = jnp.any(masks, axis=1)
   y = points[idx]
   if offset:
@@ -228,20 +240,33 @@ def _limited_step(h, jmat, e, wdiag, lower, upper, lam2, params):
 def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
   """Steps 1-2 at h: e (R,), J (R, nq), RMS fingertip residual (), targets (F, 3).
 
-  R = 3F fingertip rows (+ 1 keep-out row, + K contact rows when enabled).
+  R = 3F fingertip rows (+ 3F pad-facing rows, + 1 keep-out row, + K contact
+  rows when enabled).
   """
   f = kin.n_fingers
   use_contact = params.contact_weight > 0
   use_palm = params.keepout_weight > 0
+  use_facing = params.pad_facing_weight > 0
   if use_contact and kin.contact_slice.stop - kin.contact_slice.start == 0:
     raise ValueError("contact_weight > 0 needs a kinematics table with contact "
                      "samples (load_kinematics(hand, n_contact=...))")
   stop = kin.contact_slice.stop if use_contact else (f + 1 if use_palm else f)
-  p, jac = kin_lib.points_and_jacobian(kin, h, slice(0, stop))
+  rows = np.arange(stop)
+  if use_facing:
+    rows = np.concatenate([rows, np.arange(kin.core_slice.start,
+                                           kin.core_slice.stop)])
+  p, jac = kin_lib.points_and_jacobian(kin, h, rows)
   tips, jtips = p[:f], jac[:f]
   y, has = nearest_targets(tips, points, masks, normals, params.tip_offset)
   e = [((tips - y) * has[:, None]).reshape(-1)]                    # (3F,)
   jrows = [(jtips * has[:, None, None]).reshape(-1, kin.nq)]        # (3F, nq)
+  if use_facing:
+    # y_f + (depth + offset) n_y = the chosen point moved out by depth more
+    ny = normals[_nearest_index(tips, points, masks)]
+    core_target = y + jnp.asarray(kin.tip_depth)[:, None] * ny
+    w = params.pad_facing_weight * has[:, None]
+    e.append((w * (p[stop:] - core_target)).reshape(-1))
+    jrows.append((w[:, :, None] * jac[stop:]).reshape(-1, kin.nq))
   if use_palm:
     if sdf is None:
       r, jr = _surface_rows(p[f:f + 1], jac[f:f + 1], points, normals, valid,

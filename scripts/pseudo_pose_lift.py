@@ -234,9 +234,11 @@ def along_waypoints(points: list[np.ndarray], u: float) -> np.ndarray:
 
 
 def pose_penetration(m: mujoco.MjModel, idx, qpos: np.ndarray,
-                     wrist: np.ndarray, fingers: np.ndarray) -> tuple[float, float]:
-  """(fingertip bodies, other hand bodies): the deepest penetration (m, >= 0)
-  of the hand's collision geoms into the object with the hand set at the pose.
+                     wrist: np.ndarray, fingers: np.ndarray
+                     ) -> tuple[float, float, list[float]]:
+  """(fingertip bodies, other hand bodies, each fingertip body): the deepest
+  penetration (m, >= 0) of the hand's collision geoms into the object with the
+  hand set at the pose; the list follows `idx.fingertip_sites`.
 
   `qpos` holds the object where it spawned; `wrist` (6,) is the pose's wrist
   relative to it (world axes), `fingers` the pose's joints. Table contacts are
@@ -249,7 +251,8 @@ def pose_penetration(m: mujoco.MjModel, idx, qpos: np.ndarray,
   d.qpos[idx.wrist_qpos] = wrist + np.r_[qpos[obj_q:obj_q + 3], 0.0, 0.0, 0.0]
   d.qpos[idx.finger_qpos] = fingers
   mujoco.mj_forward(m, d)
-  tips = set(m.site_bodyid[idx.fingertip_sites].tolist())
+  tip_bodies = m.site_bodyid[idx.fingertip_sites].tolist()
+  per_tip = dict.fromkeys(tip_bodies, 0.0)
   deepest = {True: 0.0, False: 0.0}
   for c in d.contact[:d.ncon]:
     b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
@@ -257,8 +260,10 @@ def pose_penetration(m: mujoco.MjModel, idx, qpos: np.ndarray,
       continue
     other = b2 if b1 == idx.object_body else b1
     if other != 0:  # the world body is the table
-      deepest[other in tips] = max(deepest[other in tips], -float(c.dist))
-  return deepest[True], deepest[False]
+      deepest[other in per_tip] = max(deepest[other in per_tip], -float(c.dist))
+      if other in per_tip:
+        per_tip[other] = max(per_tip[other], -float(c.dist))
+  return deepest[True], deepest[False], [per_tip[b] for b in tip_bodies]
 
 
 def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
@@ -274,7 +279,7 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
   obj_q = int(m.jnt_qposadr[m.body_jntadr[idx.object_body]])
   # the spawned object is not turned (the env's yaw noise is off here)
   at_pose, _ = env._yawed_wrist(h[:6].astype(np.float32), np.float32(0.0))  # pylint: disable=protected-access
-  pen_tip, pen_hand = pose_penetration(m, idx, d.qpos.copy(),
+  pen_tip, pen_hand, pen_tips = pose_penetration(m, idx, d.qpos.copy(),
                                        np.asarray(at_pose, np.float64), h[6:])
   # the object spawns above the table: let it settle under the raised hand
   for _ in range(max(1, int(round(a.settle / m.opt.timestep)))):
@@ -330,7 +335,8 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
     return int(touch.sum()), 100 * float(rewards.success_affordance_distance(region, touch))
 
   not_finite = {"row": row, "finite": False, "lifted": False, "rise_m": None, "sad_cm": None,
-                "pen_tip_mm": 1000 * pen_tip, "pen_hand_mm": 1000 * pen_hand}
+                "pen_tip_mm": 1000 * pen_tip, "pen_hand_mm": 1000 * pen_hand,
+                "pen_tips_mm": [1000 * p for p in pen_tips]}
   if not (run(n_desc, descend, "descend") and run(n_close, close, "close")):
     return not_finite
   touching_closed, sad_closed = touch_and_sad()
@@ -356,7 +362,7 @@ def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
           "touching_closed": touching_closed, "sad_closed_cm": sad_closed,
           "touching": touching, "sad_cm": sad, "stalled_cm": stalled_cm,
           "pushed_cm": pushed_cm, "pen_tip_mm": 1000 * pen_tip,
-          "pen_hand_mm": 1000 * pen_hand}
+          "pen_hand_mm": 1000 * pen_hand, "pen_tips_mm": [1000 * p for p in pen_tips]}
 
 
 def thumb_opposition(targets: np.ndarray, points: np.ndarray, normals: np.ndarray,
@@ -422,6 +428,7 @@ def overall(results: list[dict]) -> dict:
   pinch = [r["lifted"] for r in results if _opposed(r)]
   other = [r["lifted"] for r in results if not _opposed(r)]
   pct = lambda xs: 100.0 * sum(xs) / len(xs) if xs else None
+  tips_pen = [p for r in results for p in r.get("pen_tips_mm") or []]
   return {"rows": len(results),
           "lifted_pct": pct([r["lifted"] for r in results]),
           "closed_on_object_pct": pct([r.get("touching_closed", 0) >= 2 for r in results]),
@@ -440,6 +447,10 @@ def overall(results: list[dict]) -> dict:
           "pen_hand_over_5mm_pct": pct([(r.get("pen_hand_mm") or 0.0) > 5.0 for r in results]),
           "median_pen_tip_mm": _median(results, "pen_tip_mm"),
           "median_pen_hand_mm": _median(results, "pen_hand_mm"),
+          # each fingertip on its own (rows written before this field: none)
+          "fingertips_over_5mm_pct": pct([p > 5.0 for r in results
+                                          for p in r.get("pen_tips_mm") or []]),
+          "median_fingertip_pen_mm": (float(np.median(tips_pen)) if tips_pen else None),
           "lifted_pct_opposed": pct(pinch), "rows_opposed": len(pinch),
           "lifted_pct_not_opposed": pct(other), "rows_not_opposed": len(other)}
 
@@ -497,7 +508,9 @@ def markdown(table: dict, total: dict, a) -> str:
            f"more than 5 mm inside the object in {f(total['pen_tip_over_5mm_pct'])} % "
            f"of rows (median deepest {f(total['median_pen_tip_mm'])} mm), the other "
            f"hand bodies' in {f(total['pen_hand_over_5mm_pct'])} % (median "
-           f"{f(total['median_pen_hand_mm'])} mm).", "",
+           f"{f(total['median_pen_hand_mm'])} mm); of all fingertips, "
+           f"{f(total['fingertips_over_5mm_pct'])} % are more than 5 mm inside "
+           f"(median {f(total['median_fingertip_pen_mm'])} mm).", "",
            "| category:part | rows | thumb opposed % | >= 2 fingertips on it, closed % "
            "| lifted % | lifted with SAD < 4 cm % | median SAD of lifts (cm) |",
            "|---|---|---|---|---|---|---|"]

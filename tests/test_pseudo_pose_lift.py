@@ -156,17 +156,18 @@ def test_pose_penetration_finds_the_deepest_hand_geom_and_skips_the_table():
   qpos[:7] = [0, 0, 0.05, 1, 0, 0, 0]
   # wrist at the object's origin + (0, 0, 0.003): the palm sphere (z 0.103,
   # r 0.01) is 7 mm into the box top (z 0.1 world); the tip lowered 2 cm more
-  tip, hand = ppl.pose_penetration(m, idx, qpos, np.array([0, 0, -0.047, 0, 0, 0.0]),
-                                   np.array([-0.02]))
+  tip, hand, per_tip = ppl.pose_penetration(
+      m, idx, qpos, np.array([0, 0, -0.047, 0, 0, 0.0]), np.array([-0.02]))
   assert hand == pytest.approx(0.007, abs=1e-4)
   assert tip == pytest.approx(0.027, abs=1e-4)
+  assert per_tip == [tip]
   # the object sunk 1 cm into the table, the hand clear of it: the
   # object-table contact is not counted
   sunk = qpos.copy()
   sunk[2] = 0.04
-  tip, hand = ppl.pose_penetration(m, idx, sunk, np.array([0, 0, 0.2, 0, 0, 0.0]),
-                                   np.array([0.0]))
-  assert (tip, hand) == (0.0, 0.0)
+  tip, hand, per_tip = ppl.pose_penetration(
+      m, idx, sunk, np.array([0, 0, 0.2, 0, 0, 0.0]), np.array([0.0]))
+  assert (tip, hand, per_tip) == (0.0, 0.0, [0.0])
 
 
 def test_option_overrides_parse_and_apply():

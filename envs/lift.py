@@ -91,6 +91,13 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       sim_dt=1.0 / 120.0,         # 2 substeps per control step, as the peers
       episode_length=200,
       integrator="implicitfast",
+      # Friction cones: "pyramidal" (the default the policies were trained
+      # with) or "elliptic" (MuJoCo's more faithful model; with MuJoCo C the
+      # open-loop pseudo-pose lifts rose from 10.7 to 15.7 %, docs/benchmarks/
+      # train.md); impratio > 1 stiffens friction against normal force (with
+      # elliptic cones; at 10 the C lifts threw the objects away).
+      cone="pyramidal",
+      impratio=1.0,
       solver_iterations=4,
       ls_iterations=6,
       max_contact_points=24,      # per condim group (object-table, hand-object)
@@ -216,6 +223,10 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
     bad("ctrl_dt", f"must be a whole multiple of sim_dt={cfg.sim_dt}")
   if cfg.integrator.lower() not in ("euler", "implicitfast"):
     bad("integrator", "must be 'euler' or 'implicitfast'")
+  if cfg.cone not in ("pyramidal", "elliptic"):
+    bad("cone", "must be 'pyramidal' or 'elliptic'")
+  if not cfg_get("impratio") >= 1.0:
+    bad("impratio", "must be >= 1")
   if cfg.table_collision not in ("plane", "box"):
     bad("table_collision", "must be 'plane' or 'box'")
   for key in ("episode_length", "max_boxes", "max_points", "solver_iterations",

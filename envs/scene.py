@@ -110,8 +110,8 @@ def build(hand: hand_lib.HandInfo, config) -> tuple[mujoco.MjModel, SceneIndex]:
   opt.ls_iterations = int(config.ls_iterations)
   opt.integrator = getattr(mujoco.mjtIntegrator,
                            f"mjINT_{config.integrator.upper()}")
-  opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
-  opt.impratio = 1.0
+  opt.cone = getattr(mujoco.mjtCone, f"mjCONE_{config.cone.upper()}")
+  opt.impratio = float(config.impratio)
   opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
   if config.max_contact_points > 0:
     spec.add_numeric(name="max_contact_points", data=[config.max_contact_points])

@@ -73,3 +73,26 @@ def test_write_object_sets_the_collision_bounds_in_either_layout(big_box_envs, l
   aabb = np.asarray(out.geom_aabb).reshape(-1, 6)
   np.testing.assert_allclose(aabb[geoms[0]], [0, 0, 0, *ref.BOX_HALF], atol=1e-6)
   assert out.geom_aabb.shape == model.geom_aabb.shape
+
+
+def test_elliptic_cones_push_like_c_and_differ_from_pyramidal(big_box_envs, pressed_c):
+  """env.cone="elliptic": the jax impl pushes the object like MuJoCo C with the
+  same cones, and the push is not the pyramidal one (the option is applied)."""
+  bank = big_box_envs["jax"].bank
+  ell = {impl: ref.load_env(impl, bank, cone="elliptic") for impl in ("c", "jax")}
+  assert ell["jax"].mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+  state_c, touching = ref.pressed_state(ell["c"])
+  qvel_c = ref.one_step(ell["c"], state_c)
+  qvel_free = ref.free_step(ell["c"], state_c)
+  state, _ = ref.pressed_state(ell["jax"])
+  qvel = ref.one_step(ell["jax"], state)
+  assert touching >= 6
+  assert ref.object_push_error(ell["jax"], qvel, qvel_c, qvel_free) < 0.3
+  _, _, qvel_pyramidal_c, _ = pressed_c
+  assert ref.object_push_error(ell["c"], qvel_pyramidal_c, qvel_c, qvel_free) > 0.01
+
+
+def test_cone_and_impratio_are_checked():
+  for bad in ({"cone": "round"}, {"impratio": 0.5}):
+    with pytest.raises(ValueError, match=next(iter(bad))):
+      ref.load_env("jax", **bad)

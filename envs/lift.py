@@ -94,8 +94,9 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # Friction cones: "pyramidal" (the default the policies were trained
       # with) or "elliptic" (MuJoCo's more faithful model; with MuJoCo C the
       # open-loop pseudo-pose lifts rose from 10.7 to 15.7 %, docs/benchmarks/
-      # train.md); impratio > 1 stiffens friction against normal force (with
-      # elliptic cones; at 10 the C lifts threw the objects away).
+      # train.md). impratio > 1 stiffens friction against normal force (MuJoCo
+      # applies it with either cone; at 10 with elliptic cones the C lifts
+      # threw the objects away).
       cone="pyramidal",
       impratio=1.0,
       solver_iterations=4,

@@ -250,11 +250,12 @@ def run_ik(maps_dir, hand: str, out_dir=None,
   """Writes pseudo_poses.npz + manifest.json for one hand (module docstring).
 
   `objects_dir` (the objects the maps refer to) is read only with
-  `cfg.object_sdf` on.
+  `cfg.object_sdf` or `cfg.proxy_surface` on.
 
   Raises:
     ValueError: naming the file or array when the contact maps are malformed,
-      or when `object_sdf` is on without a usable `objects_dir`.
+      or when `object_sdf` or `proxy_surface` is on without a usable
+      `objects_dir`.
   """
   from second_grasp_jax import hands
   from second_grasp_jax.ik import assign

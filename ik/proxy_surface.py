@@ -39,9 +39,9 @@ def push_onto_boxes(points: jax.Array, normals: jax.Array, valid: jax.Array,
   the distance to it), so the points approach the exit point monotonically.
   A point still inside after `max_push` along its normal (a normal nearly
   along a box face, or into the object) goes to the nearest surface point
-  instead, by steps along the SDF gradient. Where boxes overlap, a point can
-  stay a fraction of a millimetre inside (on runs/gpu_split: 0.03 % of the
-  points by more than 0.1 mm).
+  instead, by steps along the SDF gradient from the map point (or, where
+  those stay inside overlapping boxes, from the traced point). Where boxes
+  overlap, a few points can stay up to a few millimetres inside.
 
   Args:
     points, normals: (N, 3) object frame (unit normals); valid: (N,) bool.
@@ -75,7 +75,16 @@ def push_onto_boxes(points: jax.Array, normals: jax.Array, valid: jax.Array,
     phi = sdf(x)
     return jnp.where((phi < 0)[:, None], x - phi[:, None] * grad_fn(x), x), None
 
-  moved, _ = jax.lax.scan(nearest, points + t[:, None] * normals, None, length=8)
+  # a point still inside at max_push restarts from where it was: the nearest
+  # surface point of the map point, not of one max_push deeper along n
+  traced = points + t[:, None] * normals
+  failed = (t >= max_push) & (sdf(traced) < 0)
+  from_traced, _ = jax.lax.scan(nearest, traced, None, length=8)
+  from_point, _ = jax.lax.scan(nearest, points, None, length=8)
+  # where boxes overlap the steps from the map point can stay inside; then the
+  # ones from the traced point, which get out more often but land further away
+  use_point = failed & (sdf(from_point) > -1e-5)
+  moved = jnp.where(use_point[:, None], from_point, from_traced)
   moved = jnp.where(valid[:, None], moved, points)
   grad = grad_fn(moved)
   push = jnp.linalg.norm(moved - points, axis=-1)

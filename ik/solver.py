@@ -334,7 +334,9 @@ def solve(kin: kin_lib.HandKinematics, h0: jax.Array, points: jax.Array,
   Returns:
     dict with h (nq,), residual () at the final h, residual_history
     (iterations + 1,) (entry i: at the pose step i starts from, i.e. the last
-    kept one with adaptive damping, so non-increasing; last: final), targets
+    kept one with adaptive damping, so non-increasing when the fingertip rows
+    are the only rows; with pad facing on the LM judges the total cost, and
+    the fingertip RMS can rise; last: final), targets
     (F, 3) (nearest targets at the final h).
 
   Raises:
@@ -397,6 +399,7 @@ def _solve_two_phase(kin, h0, points, normals, valid, masks, params, sdf):
                                 finish_iterations=0)
   finish = dataclasses.replace(params, iterations=n_finish, finish_iterations=0,
                                contact_weight=0.0, keepout_weight=0.0,
+                               pad_facing_weight=0.0,
                                damping=params.finish_damping,
                                wrist_weight=params.finish_wrist_weight)
   first = solve(kin, h0, points, normals, valid, masks, surface, sdf)

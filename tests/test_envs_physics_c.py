@@ -81,6 +81,7 @@ def test_elliptic_cones_push_like_c_and_differ_from_pyramidal(big_box_envs, pres
   bank = big_box_envs["jax"].bank
   ell = {impl: ref.load_env(impl, bank, cone="elliptic") for impl in ("c", "jax")}
   assert ell["jax"].mj_model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+  assert int(ell["jax"].mjx_model.opt.cone) == int(mujoco.mjtCone.mjCONE_ELLIPTIC)
   state_c, touching = ref.pressed_state(ell["c"])
   qvel_c = ref.one_step(ell["c"], state_c)
   qvel_free = ref.free_step(ell["c"], state_c)

@@ -135,6 +135,11 @@ def test_push_onto_boxes_moves_inside_points_out_along_their_normals():
       jnp.ones(2, jnp.float32), max_push=0.02)
   got = np.asarray(grazing[0])[0]
   assert min(_np_box_sdf(got, c[k], rots[k], h[k]) for k in range(2)) > -1e-5
+  # it moved from the map point itself, by its depth (to box 0's top), not
+  # from a point max_push further up inside box 1
+  x0 = np.array([0.002, 0.001, 0.094])
+  depth = -min(_np_box_sdf(x0, c[k], rots[k], h[k]) for k in range(2))
+  np.testing.assert_allclose(np.linalg.norm(got - x0), depth, atol=1e-4)
 
 
 def test_pipeline_proxy_surface_moves_the_maps_of_each_rows_object(tmp_path, capsys):

@@ -123,6 +123,25 @@ def _row_names(manifest: dict | None, m: int) -> list[str]:
   return [f"row{i}" for i in range(m)]
 
 
+def row_objects(objects_dir, object_index: np.ndarray):
+  """The objects manifest's records, the distinct objects the rows use, and
+  each row's index into those: (records, distinct (D,), row_object (M,)).
+
+  Raises:
+    ValueError: naming `objects_dir` when it has no readable manifest or an
+      index is out of its range.
+  """
+  from second_grasp_jax import objects
+  records = objects.load_manifest(objects_dir).objects
+  index = np.asarray(object_index, np.int64)
+  if index.size and (index.min() < 0 or index.max() >= len(records)):
+    raise ValueError(f"{objects_dir}: contact-map object_index spans "
+                     f"[{index.min()}, {index.max()}] but the manifest lists "
+                     f"{len(records)} objects")
+  distinct, row_object = np.unique(index, return_inverse=True)
+  return records, distinct, row_object
+
+
 def object_sdf_grids(objects_dir, object_index: np.ndarray, resolution: int = 24,
                      show_progress: bool = True) -> tuple[np.ndarray, ...]:
   """Per-row object SDF grids for `solve_arrays(..., sdf=...)`.
@@ -141,15 +160,8 @@ def object_sdf_grids(objects_dir, object_index: np.ndarray, resolution: int = 24
     ValueError: naming `objects_dir` when it has no readable manifest or an
       index is out of its range.
   """
-  from second_grasp_jax import objects
   from second_grasp_jax.ik import metrics
-  records = objects.load_manifest(objects_dir).objects
-  index = np.asarray(object_index, np.int64)
-  if index.size and (index.min() < 0 or index.max() >= len(records)):
-    raise ValueError(f"{objects_dir}: contact-map object_index spans "
-                     f"[{index.min()}, {index.max()}] but the manifest lists "
-                     f"{len(records)} objects")
-  distinct, row_object = np.unique(index, return_inverse=True)
+  records, distinct, row_object = row_objects(objects_dir, object_index)
   grids = []
   it = progress(distinct, desc="object sdf", unit="obj") if show_progress else distinct
   for i in it:

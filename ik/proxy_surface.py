@@ -97,7 +97,7 @@ def _batched(max_push: float):
   return jax.jit(jax.vmap(functools.partial(push_onto_boxes, max_push=max_push)))
 
 
-_sdf_rows = jax.jit(jax.vmap(rewards.box_sdf))   # (M, N, 3) -> (M, N)
+_box_sdf_batched = jax.jit(jax.vmap(rewards.box_sdf))   # (M, N, 3) -> (M, N)
 
 
 def load_boxes(objects_dir, object_index: np.ndarray, show_progress: bool = True
@@ -112,15 +112,9 @@ def load_boxes(objects_dir, object_index: np.ndarray, show_progress: bool = True
   Raises:
     ValueError: naming `objects_dir` when an index is outside its manifest.
   """
-  from second_grasp_jax import objects
+  from second_grasp_jax.ik import pipeline
   from second_grasp_jax.progress import progress
-  records = objects.load_manifest(objects_dir).objects
-  index = np.asarray(object_index, np.int64)
-  if index.size and (index.min() < 0 or index.max() >= len(records)):
-    raise ValueError(f"{objects_dir}: contact-map object_index spans "
-                     f"[{index.min()}, {index.max()}] but the manifest lists "
-                     f"{len(records)} objects")
-  distinct, row_object = np.unique(index, return_inverse=True)
+  records, distinct, row_object = pipeline.row_objects(objects_dir, object_index)
   boxes, ok = [], []
   it = progress(distinct, desc="proxy boxes", unit="obj") if show_progress else distinct
   for i in it:
@@ -176,7 +170,7 @@ def proxy_surface_maps(objects_dir, object_index: np.ndarray, points: np.ndarray
   moved, new_n, t = _batched(float(max_push))(
       points32, np.asarray(normals, np.float32), row_valid,
       center, quat, half, box_valid)
-  depth = -np.asarray(_sdf_rows(points32, center, quat, half, box_valid))[row_valid]
+  depth = -np.asarray(_box_sdf_batched(points32, center, quat, half, box_valid))[row_valid]
   t = np.asarray(t)[row_valid]
   inside = depth[depth > 0]
   stats = {"inside_over_2mm_pct": float(100 * np.mean(depth > 2e-3)) if t.size else 0.0,

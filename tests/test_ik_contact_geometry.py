@@ -9,22 +9,14 @@ import pytest
 
 from second_grasp_jax import io
 from second_grasp_jax.ik import kinematics, pipeline, proxy_surface, solver
-
-
-def _c_table(kin, q):
-  """All tracked points at q by MuJoCo C (float64)."""
-  d = mujoco.MjData(kin.model)
-  d.qpos[:] = q
-  mujoco.mj_kinematics(kin.model, d)
-  xmat = d.xmat.reshape(-1, 3, 3)[kin.point_body]
-  return d.xpos[kin.point_body] + np.einsum("pij,pj->pi", xmat, kin.point_local), d
+from test_ik_solver import _c_points  # all tracked points by MuJoCo C (float64)
 
 
 @pytest.mark.parametrize("hand", ["shadow", "allegro", "leap"])
 def test_fingertip_cores_lie_depth_below_the_pads_inside_the_tip_geom(hand):
   kin = kinematics.load_kinematics(hand)
   q = np.clip(np.asarray(kin.spec.default_qpos, np.float64) + 0.2, kin.lower, kin.upper)
-  p, d = _c_table(kin, q)
+  p, d = _c_points(kin, q)
   tips, cores = p[kin.tip_slice], p[kin.core_slice]
   np.testing.assert_allclose(np.linalg.norm(tips - cores, axis=1), kin.tip_depth,
                              atol=1e-6)
@@ -58,7 +50,7 @@ def test_pad_facing_turns_the_pads_to_face_the_surface():
   q = np.asarray(kin.spec.default_qpos, np.float64).copy()
   q[6:] += rng.uniform(0.1, 0.4, kin.nq - 6)
   q = np.clip(q, kin.lower + 0.05, kin.upper - 0.05)
-  p, _ = _c_table(kin, q)
+  p, _ = _c_points(kin, q)
   f = kin.n_fingers
   facing = (p[kin.tip_slice] - p[kin.core_slice]) / kin.tip_depth[:, None]
   axis = np.cross(facing, rng.normal(size=(f, 3)))
@@ -73,7 +65,7 @@ def test_pad_facing_turns_the_pads_to_face_the_surface():
     params = solver.SolverParams(iterations=50, pad_facing_weight=w)
     h = jax.jit(lambda h0: solver.solve(kin, h0, pts, nrm, valid, masks, params)["h"])(
         jnp.asarray(q, jnp.float32))
-    got, _ = _c_table(kin, np.asarray(h, np.float64))
+    got, _ = _c_points(kin, np.asarray(h, np.float64))
     pad = (got[kin.tip_slice] - got[kin.core_slice]) / kin.tip_depth[:, None]
     err = np.linalg.norm(got[kin.tip_slice] - p[kin.tip_slice], axis=1)
     return -np.sum(pad * normals, axis=1), err

@@ -43,6 +43,9 @@ class HandKinematics:
       (`surface_slice`) and the fingertip cores (`core_slice`, F) follow.
     tip_depth: (F,) float32 distance from each pad site to its core point.
     lower, upper: (nq,) joint limits.
+    clearance_slice: rows of the collision-geom cores (`geom_cores`), last in
+      the table; empty unless built with `clearance=True`.
+    clearance_radius: (K,) float32 radius of each of those cores.
   """
   spec: HandSpec
   model: mujoco.MjModel
@@ -59,6 +62,9 @@ class HandKinematics:
   tip_depth: np.ndarray
   lower: np.ndarray
   upper: np.ndarray
+  clearance_slice: slice = dataclasses.field(default_factory=lambda: slice(0, 0))
+  clearance_radius: np.ndarray = dataclasses.field(
+      default_factory=lambda: np.zeros(0, np.float32))
 
   @property
   def nq(self) -> int:
@@ -198,6 +204,60 @@ def fingertip_cores(m: mujoco.MjModel, site_ids: list[int]
   return np.asarray(local, np.float32), np.asarray(depth, np.float32)
 
 
+def _grid(half: float, spacing: float) -> np.ndarray:
+  """Evenly spaced points over [-half, half], no further apart than `spacing`."""
+  n = max(1, int(np.ceil(2 * half / spacing - 1e-9)) + 1) if half > 0 else 1
+  return np.linspace(-half, half, n) if n > 1 else np.zeros(1)
+
+
+def geom_cores(m: mujoco.MjModel, max_spacing: float = 0.015
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+  """Spheres that fill each collision geom of the hand, for clearance rows.
+
+  A geom is stood in for by spheres on its medial set: a sphere by itself; a
+  capsule (radius r, half-length h) by spheres of radius r on its axis, no
+  further apart than r; a box by spheres of radius s_min (its least half-size)
+  on its mid-plane across that axis, no further apart than max(s_min,
+  `max_spacing`). A surface point is then outside an object when its sphere
+  centre is at least the radius from it (exact for spheres and capsules up to
+  the spacing; a box's spheres stand out past its edges by at most s_min).
+
+  Returns:
+    body: (K,) int32 body ids; local: (K, 3) float32 centres in body frames;
+    radius: (K,) float32; geom: (K,) int32 the geom each sphere stands in for.
+  """
+  body, local, radius, geom = [], [], [], []
+  for g in range(m.ngeom):
+    if not (m.geom_contype[g] or m.geom_conaffinity[g]):
+      continue
+    t, s = int(m.geom_type[g]), np.asarray(m.geom_size[g], np.float64)
+    if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+      pts, r = np.zeros((1, 3)), s[0]
+    elif t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+      z = _grid(s[1], s[0])
+      pts, r = np.stack([np.zeros_like(z), np.zeros_like(z), z], 1), s[0]
+    elif t == mujoco.mjtGeom.mjGEOM_BOX:
+      k = int(np.argmin(s[:3]))
+      r = s[k]
+      a, b = [i for i in range(3) if i != k]
+      spacing = max(r, max_spacing)
+      ua, ub = np.meshgrid(_grid(s[a], spacing), _grid(s[b], spacing), indexing="ij")
+      pts = np.zeros((ua.size, 3))
+      pts[:, a], pts[:, b] = ua.ravel(), ub.ravel()
+    else:
+      raise ValueError(f"hand geom {g} has unsupported type {t} for clearance")
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.geom_quat[g])
+    local.append(m.geom_pos[g] + pts @ rot.reshape(3, 3).T)
+    body.append(np.full(len(pts), m.geom_bodyid[g], np.int32))
+    radius.append(np.full(len(pts), r))
+    geom.append(np.full(len(pts), g, np.int32))
+  return (np.concatenate(body).astype(np.int32),
+          np.concatenate(local).astype(np.float32),
+          np.concatenate(radius).astype(np.float32),
+          np.concatenate(geom).astype(np.int32))
+
+
 def inner_surface_samples(spec: HandSpec, m: mujoco.MjModel, n_points: int,
                           seed: int = 0, min_cos: float = 0.3
                           ) -> tuple[np.ndarray, np.ndarray]:
@@ -231,18 +291,20 @@ def inner_surface_samples(spec: HandSpec, m: mujoco.MjModel, n_points: int,
 
 
 def make_kinematics(spec: HandSpec, n_surface: int = 0, n_contact: int = 0,
-                    seed: int = 0) -> HandKinematics:
+                    seed: int = 0, clearance: bool = False) -> HandKinematics:
   """Builds the static IK tables of a hand.
 
   Point table rows: F fingertip pads, the palm site, n_contact inner-surface
   samples (`inner_surface_samples`, for the contact term), n_surface area-uniform
-  surface samples (for coverage), F fingertip cores (`fingertip_cores`).
+  surface samples (for coverage), F fingertip cores (`fingertip_cores`), and
+  with `clearance` the collision-geom cores (`geom_cores`).
 
   Args:
     spec: from `hands.load`.
     n_surface: number of collision-surface samples to track (0 = none).
     n_contact: number of inner-surface samples for the contact term (0 = none).
     seed: sampling seed (the samples are a fixed part of the table).
+    clearance: add the geom cores (for the IK's clearance rows).
   """
   m = spec.model()
   sites = list(spec.fingertip_sites) + [spec.palm_site]
@@ -265,6 +327,11 @@ def make_kinematics(spec: HandSpec, n_surface: int = 0, n_contact: int = 0,
   n_rows = len(body)
   body = np.concatenate([body, body[:f]])
   local = np.concatenate([local, core_local])
+  clear_radius = np.zeros(0, np.float32)
+  if clearance:
+    gb, gl, clear_radius, _ = geom_cores(m)
+    body = np.concatenate([body, gb])
+    local = np.concatenate([local, gl])
   chain = _chain_mask(m, body)
   # qpos index = joint index for hinge/slide-only hands.
   if not np.array_equal(m.jnt_qposadr, np.arange(m.njnt)):
@@ -278,7 +345,9 @@ def make_kinematics(spec: HandSpec, n_surface: int = 0, n_contact: int = 0,
       surface_slice=slice(f + 1 + n_contact, f + 1 + n_contact + n_surface),
       core_slice=slice(n_rows, n_rows + f), tip_depth=tip_depth,
       lower=m.jnt_range[:, 0].astype(np.float32),
-      upper=m.jnt_range[:, 1].astype(np.float32))
+      upper=m.jnt_range[:, 1].astype(np.float32),
+      clearance_slice=slice(n_rows + f, n_rows + f + len(clear_radius)),
+      clearance_radius=clear_radius)
 
 
 def _data(kin: HandKinematics, h: jax.Array) -> mjx.Data:
@@ -337,8 +406,8 @@ def points_and_jacobian(kin: HandKinematics, h: jax.Array,
 
 @functools.lru_cache(maxsize=None)
 def load_kinematics(hand: str, n_surface: int = 0, n_contact: int = 0,
-                    seed: int = 0) -> HandKinematics:
+                    seed: int = 0, clearance: bool = False) -> HandKinematics:
   """Cached `make_kinematics(hands.load(hand), ...)`."""
   from second_grasp_jax import hands
   return make_kinematics(hands.load(hand), n_surface=n_surface,
-                         n_contact=n_contact, seed=seed)
+                         n_contact=n_contact, seed=seed, clearance=clearance)

@@ -27,6 +27,10 @@ objects folder the maps refer to (`objects_dir`, rows matched by the maps'
 With `proxy_surface` on, the map points are first moved onto the objects'
 collision proxies (`proxy_surface.py`; same objects folder; an object without
 readable proxies keeps its maps, with a warning); the manifest records how far.
+With `clearance_weight` > 0, the hand's collision geoms are kept out of those
+proxies (solver.py, "Clearance"); the proxies are then the distance field of
+every surface row, so `object_sdf` must be off. The manifest records how deep
+the hand is in the proxies at the poses.
 
 Rows are solved in chunks of `batch_size` (one jit compile, padded last chunk);
 each finished chunk is saved under `chunks/`, so an interrupted run resumes.
@@ -71,6 +75,11 @@ def default_config() -> config_lib.ConfigDict:
       # Map points moved out along their normals onto the objects' collision
       # proxies before the IK (ik/proxy_surface.py); needs the objects folder.
       "proxy_surface": False,
+      # Rows keeping the hand's collision geoms out of the objects' collision
+      # proxies; 0 = off (solver.SolverParams.clearance_weight). Needs the
+      # objects folder.
+      "clearance_weight": 0.0,
+      "clearance_slack": 0.001,
       "keepout_weight": 0.0,
       "keepout_margin": 0.005,
       "keepout_radius": 0.05,
@@ -100,13 +109,19 @@ def default_config() -> config_lib.ConfigDict:
 _NOT_SOLVER = ("batch_size", "object_sdf", "sdf_resolution", "proxy_surface")
 # Options added after runs were made: left out of fingerprints at their "off"
 # default, so those runs' pseudo poses stay cached.
-_OFF_WHEN_UNSET = ("tip_offset", "pad_facing_weight", "proxy_surface")
+_OFF_WHEN_UNSET = ("tip_offset", "pad_facing_weight", "proxy_surface",
+                   "clearance_weight")
+# Settings of an option that only matter while it is on: dropped with it.
+_ONLY_WITH = {"clearance_slack": "clearance_weight"}
 
 
 def fingerprint_config(cfg: config_lib.ConfigDict) -> dict:
-  """The IK config as fingerprints see it (`_OFF_WHEN_UNSET` keys dropped at 0)."""
-  return {k: v for k, v in cfg.to_dict().items()
-          if not (k in _OFF_WHEN_UNSET and not v)}
+  """The IK config as fingerprints see it (`_OFF_WHEN_UNSET` keys dropped at 0,
+  with the settings that belong to them)."""
+  d = cfg.to_dict()
+  return {k: v for k, v in d.items()
+          if not (k in _OFF_WHEN_UNSET and not v)
+          and not (k in _ONLY_WITH and not d[_ONLY_WITH[k]])}
 
 
 def solver_params(cfg: config_lib.ConfigDict):
@@ -181,7 +196,7 @@ def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
                  valid: np.ndarray, cfg: config_lib.ConfigDict | None = None,
                  chunk_dir: pathlib.Path | None = None, fingerprint: str = "",
                  show_progress: bool = True,
-                 sdf=None) -> dict[str, np.ndarray]:
+                 sdf=None, field: str = "grid") -> dict[str, np.ndarray]:
   """Solves every row of (M, N) contact-map arrays; returns the output arrays.
 
   Args:
@@ -195,13 +210,22 @@ def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
       or a zero-argument function returning them, called at the first chunk
       that is not cached (a resumed run with every chunk done builds none);
       None: the contact map's tangent planes.
+    field: what `sdf` holds: "grid" (grid, origin, spacing) or "boxes" (the
+      proxies: center, quat, half, box_valid; `proxy_surface.load_boxes`).
   """
   from second_grasp_jax.ik import kinematics, solver
   cfg = cfg or default_config()
   params = solver_params(cfg)
-  kin = kinematics.load_kinematics(hand, n_contact=params.contact_points)
+  kin = kinematics.load_kinematics(hand, n_contact=params.contact_points,
+                                   clearance=params.clearance_weight > 0)
+  if field not in ("grid", "boxes"):
+    raise ValueError(f"field {field!r}: must be 'grid' or 'boxes'")
+  if params.clearance_weight > 0 and (sdf is None or field != "boxes"):
+    raise ValueError("ik: clearance_weight > 0 needs the objects' proxy boxes "
+                     "(sdf=..., field='boxes')")
   fn = solver.batched_solver(kin, params) if sdf is None \
-      else solver.batched_solver_sdf(kin, params)
+      else (solver.batched_solver_sdf if field == "grid"
+            else solver.batched_solver_boxes)(kin, params)
   m = points.shape[0]
   bs = max(1, min(int(cfg.batch_size), m))
   parts = []
@@ -240,6 +264,35 @@ def solve_arrays(hand: str, points: np.ndarray, normals: np.ndarray,
       "h0": cat["h0"].astype(np.float32),
       "status": cat["status"].astype(np.int8),
   }
+
+
+def hand_depth_stats(hand: str, h: np.ndarray, boxes: tuple[np.ndarray, ...],
+                     batch_size: int = 1024) -> dict:
+  """How deep the hand's collision geoms are in the rows' proxy boxes at poses h.
+
+  Args:
+    hand: hand name; h: (M, nq) poses; boxes: center (M, P, 3), quat (M, P, 4),
+      half (M, P, 3), box_valid (M, P) (`proxy_surface.load_boxes`).
+
+  Returns:
+    rows_over_5mm_pct: rows with some geom core more than 5 mm inside;
+    median_depth_mm: median over rows of the deepest core's depth (0 if clear).
+  """
+  import jax
+  from second_grasp_jax.envs import rewards
+  from second_grasp_jax.ik import kinematics
+  kin = kinematics.load_kinematics(hand, clearance=True)
+  radius = np.asarray(kin.clearance_radius)
+  def deepest(q, center, quat, half, box_valid):
+    c = kinematics.points(kin, q, kin.clearance_slice)
+    return -jax.numpy.min(rewards.box_sdf(c, center, quat, half, box_valid) - radius)
+  fn = jax.jit(jax.vmap(deepest))
+  depth = np.concatenate([np.asarray(fn(h[s:s + batch_size],
+                                        *(a[s:s + batch_size] for a in boxes)))
+                          for s in range(0, len(h), batch_size)])
+  depth = np.where(np.isfinite(depth), np.maximum(depth, 0.0), 0.0)
+  return {"rows_over_5mm_pct": float(100 * np.mean(depth > 5e-3)) if depth.size else 0.0,
+          "median_depth_mm": float(1000 * np.median(depth)) if depth.size else 0.0}
 
 
 def jax_points(kin, h):
@@ -292,8 +345,13 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     manifest_in = io.read_json(maps_dir / "manifest.json")
   in_sha = io.file_sha256(maps_path)
   objects_sha = ""
-  if cfg.object_sdf or cfg.proxy_surface:
-    what = "object_sdf" if cfg.object_sdf else "proxy_surface"
+  clearance = cfg.clearance_weight > 0
+  if clearance and cfg.object_sdf:
+    raise ValueError("ik: clearance_weight > 0 reads the objects' collision "
+                     "proxies as the distance field; set object_sdf=false")
+  if cfg.object_sdf or cfg.proxy_surface or clearance:
+    what = ("object_sdf" if cfg.object_sdf else
+            "proxy_surface" if cfg.proxy_surface else "clearance_weight")
     if objects_dir is None or not (pathlib.Path(objects_dir) / "manifest.json").exists():
       raise ValueError(f"ik: {what} needs the objects folder the maps in "
                        f"{maps_dir} refer to (objects_dir={objects_dir!r} has no "
@@ -317,11 +375,20 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     from second_grasp_jax.ik import proxy_surface
     points, normals, proxy_stats = proxy_surface.proxy_surface_maps(
         objects_dir, maps["object_index"], points, normals, valid)
-  sdf = (lambda: object_sdf_grids(objects_dir, maps["object_index"],
-                                  cfg.sdf_resolution)) if cfg.object_sdf else None
+  sdf, field = None, "grid"
+  if cfg.object_sdf:
+    sdf = lambda: object_sdf_grids(objects_dir, maps["object_index"],
+                                   cfg.sdf_resolution)
+  boxes = None
+  if clearance:
+    from second_grasp_jax.ik import proxy_surface
+    boxes = proxy_surface.load_boxes(objects_dir, maps["object_index"])[:4]
+    sdf, field = boxes, "boxes"
   arrays = solve_arrays(spec.name, points, normals, valid, cfg,
-                        chunk_dir=out_dir / "chunks", fingerprint=fp, sdf=sdf)
+                        chunk_dir=out_dir / "chunks", fingerprint=fp, sdf=sdf,
+                        field=field)
   elapsed = time.time() - t0
+  clearance_stats = hand_depth_stats(spec.name, arrays["h"], boxes) if clearance else None
   names = _row_names(manifest_in, points.shape[0])
   fallback = []
   for i, s in enumerate(arrays["status"]):
@@ -349,6 +416,7 @@ def run_ik(maps_dir, hand: str, out_dir=None,
                       "median": float(1000 * np.median(arrays["residual"]))},
       "seconds": elapsed,
       **({"proxy_surface": proxy_stats} if proxy_stats else {}),
+      **({"clearance": clearance_stats} if clearance_stats else {}),
   })
   for p in (out_dir / "chunks").glob("chunk_*.npz"):
     p.unlink()

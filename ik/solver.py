@@ -35,6 +35,15 @@ w (c_f(h) - (y_f + (depth_f + tip_offset) n_y)), c_f the fingertip's core point
 pad on y_f this turns the pad to face the surface (its normal along n_y), so
 the fingertip geom touches the object at y_f instead of lying inside it.
 
+Clearance (`clearance_weight` > 0, off by default; needs the objects'
+collision proxies as the distance field, `batched_solver_boxes`): one row per
+collision-geom core sphere of the hand (`kinematics.geom_cores`, centre c_k,
+radius r_k), w min(phi(c_k) - r_k + slack, 0), phi the signed distance to the
+union of the object's proxy boxes. The fingertip rows only place the pad sites,
+so without it the palm and the phalanges are free to sink into the object
+(on `runs/gpu_split`, 55-62 % of the pseudo poses had a hand body more than
+5 mm inside). One-sided: the rows are zero where the hand is clear.
+
 Optional terms beyond the paper's objective, off by default, judged against the
 local tangent plane of the nearest contact point y (normal n_y) of a hand point s:
 g = (s - y) . n_y, active only within `keepout_radius` of y:
@@ -89,6 +98,9 @@ class SolverParams:
   tip_offset: float = 0.0
   # Weight of the pad-facing rows (module docstring); 0 = off (the paper).
   pad_facing_weight: float = 0.0
+  # Weight of the hand-object clearance rows (module docstring); 0 = off.
+  clearance_weight: float = 0.0
+  clearance_slack: float = 0.001  # m of penetration the clearance rows allow
   keepout_weight: float = 0.0  # palm keep-out rows; 0 = off
   keepout_margin: float = 0.005
   keepout_radius: float = 0.05
@@ -183,9 +195,24 @@ def sdf_value(sdf: dict, x: jax.Array) -> jax.Array:
   return val
 
 
+def field_value(field: dict, x: jax.Array) -> jax.Array:
+  """Signed distance (positive outside) at (3,) x from an object's distance field:
+  a grid (`sdf_value`: keys grid, origin, spacing) or a union of boxes
+  (`rewards.box_sdf`: keys box_center, box_quat, box_half, box_valid). A field
+  with no valid box reads 1 m everywhere (no rows)."""
+  if "grid" in field:
+    return sdf_value(field, x)
+  from second_grasp_jax.envs import rewards
+  phi = rewards.box_sdf(x[None], field["box_center"], field["box_quat"],
+                        field["box_half"], field["box_valid"])[0]
+  return jnp.where(jnp.isfinite(phi), phi, 1.0)
+
+
 def _sdf_rows(p, jac, sdf, weight, target, upper):
-  """Object-SDF rows w (phi - target) while phi < upper, Jacobian w grad^T J."""
-  phi, grad = jax.vmap(jax.value_and_grad(lambda x: sdf_value(sdf, x)))(p)
+  """Object-SDF rows w (phi - target) while phi < upper, Jacobian w grad^T J.
+
+  target and upper: scalars or (K,) per point."""
+  phi, grad = jax.vmap(jax.value_and_grad(lambda x: field_value(sdf, x)))(p)
   grad = grad / jnp.maximum(jnp.linalg.norm(grad, axis=-1, keepdims=True), 1e-6)
   active = phi < upper
   rows = jnp.where(active, weight * (phi - target), 0.0)
@@ -241,21 +268,31 @@ def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
   """Steps 1-2 at h: e (R,), J (R, nq), RMS fingertip residual (), targets (F, 3).
 
   R = 3F fingertip rows (+ 3F pad-facing rows, + 1 keep-out row, + K contact
-  rows when enabled).
+  rows, + one clearance row per geom core when enabled).
   """
   f = kin.n_fingers
   use_contact = params.contact_weight > 0
   use_palm = params.keepout_weight > 0
   use_facing = params.pad_facing_weight > 0
+  use_clearance = params.clearance_weight > 0
   if use_contact and kin.contact_slice.stop - kin.contact_slice.start == 0:
     raise ValueError("contact_weight > 0 needs a kinematics table with contact "
                      "samples (load_kinematics(hand, n_contact=...))")
+  if use_clearance and kin.clearance_slice.stop == kin.clearance_slice.start:
+    raise ValueError("clearance_weight > 0 needs a kinematics table with geom "
+                     "cores (load_kinematics(hand, clearance=True))")
+  if use_clearance and sdf is None:
+    raise ValueError("clearance_weight > 0 needs the object's distance field "
+                     "(batched_solver_boxes)")
   stop = kin.contact_slice.stop if use_contact else (f + 1 if use_palm else f)
-  rows = np.arange(stop)
+  rows = [np.arange(stop)]
   if use_facing:
-    rows = np.concatenate([rows, np.arange(kin.core_slice.start,
-                                           kin.core_slice.stop)])
-  p, jac = kin_lib.points_and_jacobian(kin, h, rows)
+    rows.append(np.arange(kin.core_slice.start, kin.core_slice.stop))
+  if use_clearance:
+    rows.append(np.arange(kin.clearance_slice.start, kin.clearance_slice.stop))
+  p, jac = kin_lib.points_and_jacobian(kin, h, np.concatenate(rows))
+  n_clear = kin.clearance_slice.stop - kin.clearance_slice.start if use_clearance else 0
+  face_stop = p.shape[0] - n_clear
   tips, jtips = p[:f], jac[:f]
   y, has = nearest_targets(tips, points, masks, normals, params.tip_offset)
   e = [((tips - y) * has[:, None]).reshape(-1)]                    # (3F,)
@@ -265,8 +302,8 @@ def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
     ny = normals[_nearest_index(tips, points, masks)]
     core_target = y + jnp.asarray(kin.tip_depth)[:, None] * ny
     w = params.pad_facing_weight * has[:, None]
-    e.append((w * (p[stop:] - core_target)).reshape(-1))
-    jrows.append((w[:, :, None] * jac[stop:]).reshape(-1, kin.nq))
+    e.append((w * (p[stop:face_stop] - core_target)).reshape(-1))
+    jrows.append((w[:, :, None] * jac[stop:face_stop]).reshape(-1, kin.nq))
   if use_palm:
     if sdf is None:
       r, jr = _surface_rows(p[f:f + 1], jac[f:f + 1], points, normals, valid,
@@ -285,6 +322,12 @@ def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
     else:
       r, jr = _sdf_rows(p[f + 1:stop], jac[f + 1:stop], sdf,
                         params.contact_weight, 0.0, params.contact_band)
+    e.append(r)
+    jrows.append(jr)
+  if use_clearance:
+    limit = jnp.asarray(kin.clearance_radius) - params.clearance_slack
+    r, jr = _sdf_rows(p[face_stop:], jac[face_stop:], sdf,
+                      params.clearance_weight, limit, limit)
     e.append(r)
     jrows.append(jr)
   e = jnp.concatenate(e)
@@ -311,8 +354,9 @@ def dls_step(kin: kin_lib.HandKinematics, h: jax.Array, points: jax.Array,
     points, normals: (N, 3) contact map; valid: (N,) bool.
     masks: (F, N) finger regions.
     params: solver settings.
-    sdf: optional object signed-distance grid (`sdf_value`); when given, the
-      keep-out and contact rows use it instead of the map's tangent planes.
+    sdf: optional object distance field (`field_value`: a grid or the proxy
+      boxes); when given, the keep-out and contact rows use it instead of the
+      map's tangent planes, and the clearance rows (which need it) read it.
 
   Returns:
     h_new: (nq,) updated, within the joint limits;
@@ -399,7 +443,7 @@ def _solve_two_phase(kin, h0, points, normals, valid, masks, params, sdf):
                                 finish_iterations=0)
   finish = dataclasses.replace(params, iterations=n_finish, finish_iterations=0,
                                contact_weight=0.0, keepout_weight=0.0,
-                               pad_facing_weight=0.0,
+                               pad_facing_weight=0.0, clearance_weight=0.0,
                                damping=params.finish_damping,
                                wrist_weight=params.finish_wrist_weight)
   first = solve(kin, h0, points, normals, valid, masks, surface, sdf)
@@ -452,4 +496,16 @@ def batched_solver_sdf(kin: kin_lib.HandKinematics, params: SolverParams):
   def one(p, n, v, grid, origin, spacing):
     return solve_map(kin, p, n, v, params,
                      {"grid": grid, "origin": origin, "spacing": spacing})
+  return jax.jit(jax.vmap(one))
+
+
+@functools.lru_cache(maxsize=32)
+def batched_solver_boxes(kin: kin_lib.HandKinematics, params: SolverParams):
+  """Like `batched_solver`, with each row's object as a union of proxy boxes (the
+  env's collision model; `proxy_surface.load_boxes`): f(points, normals, valid,
+  box_center (B, P, 3), box_quat (B, P, 4), box_half (B, P, 3), box_valid (B, P))."""
+  def one(p, n, v, center, quat, half, box_valid):
+    return solve_map(kin, p, n, v, params,
+                     {"box_center": center, "box_quat": quat, "box_half": half,
+                      "box_valid": box_valid})
   return jax.jit(jax.vmap(one))

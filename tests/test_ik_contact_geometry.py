@@ -1,5 +1,6 @@
 """IK options about how the hand meets the object: fingertip cores and the
-pad-facing rows, and contact maps moved onto the collision proxies."""
+pad-facing rows, contact maps moved onto the collision proxies, and the
+clearance rows that keep the hand's geoms out of those proxies."""
 
 import jax
 import jax.numpy as jnp
@@ -186,3 +187,114 @@ def test_pipeline_proxy_surface_moves_the_maps_of_each_rows_object(tmp_path, cap
   assert f"object {recs[1].id}" in capsys.readouterr().err
   np.testing.assert_array_equal(kept[[0, 2]], pts[[0, 2]])
   np.testing.assert_allclose(kept[1], moved[1], atol=1e-7)
+
+  # clearance: the proxies are the distance field, the manifest says how deep
+  # the hand is in them, and the poses are solve_arrays' with those boxes
+  recs[1].path("collision").unlink()
+  dataset.make_dataset(objects_dir, 1, seed=3, categories=["mug", "bottle"],
+                       config_overrides={"collision.method": "parts"})
+  assert proxy_surface.load_boxes(objects_dir, object_index, show_progress=False)[4].all()
+  cfg.update(clearance_weight=1.0, proxy_surface=False)
+  both = pipeline.default_config()
+  both.update(clearance_weight=1.0, object_sdf=True)
+  with pytest.raises(ValueError, match="set object_sdf=false"):
+    pipeline.run_ik(maps_dir, "allegro", cfg=both, objects_dir=objects_dir)
+  out = pipeline.run_ik(maps_dir, "allegro", cfg=cfg, objects_dir=objects_dir,
+                        out_dir=tmp_path / "ik_clear")
+  man = io.read_json(out.parent / "manifest.json")
+  boxes = proxy_surface.load_boxes(objects_dir, object_index, show_progress=False)[:4]
+  ref = pipeline.solve_arrays("allegro", pts, nrm, np.ones((3, 32), bool), cfg,
+                              show_progress=False, sdf=boxes, field="boxes")
+  np.testing.assert_allclose(io.read_npz(out)["h"], ref["h"], atol=1e-6)
+  assert man["clearance"] == pipeline.hand_depth_stats("allegro", ref["h"], boxes)
+  with pytest.raises(ValueError, match="needs the objects' proxy boxes"):
+    pipeline.solve_arrays("allegro", pts, nrm, np.ones((3, 32), bool), cfg,
+                          show_progress=False)
+  # the fingerprint drops the option and its slack while off
+  off = pipeline.fingerprint_config(pipeline.default_config())
+  assert "clearance_weight" not in off and "clearance_slack" not in off
+  assert pipeline.fingerprint_config(cfg)["clearance_slack"] == 0.001
+
+
+@pytest.mark.parametrize("hand", ["shadow", "allegro", "leap"])
+def test_geom_cores_fill_the_collision_geoms(hand):
+  """Every core sphere lies inside its own geom (MuJoCo C frames), and every
+  surface sample of a geom is near one of its spheres. (MJX puts tracked points
+  where MuJoCo does: test_ik_solver.test_fingertips_match_mj_kinematics.)"""
+  kin = kinematics.load_kinematics(hand, clearance=True)
+  m = kin.model
+  q = np.clip(np.asarray(kin.spec.default_qpos, np.float64) + 0.15, kin.lower, kin.upper)
+  p, d = _c_points(kin, q)
+  cores, radius = p[kin.clearance_slice], kin.clearance_radius
+  _, _, _, geom_of = kinematics.geom_cores(m)
+  geoms = [g for g in range(m.ngeom) if m.geom_contype[g] or m.geom_conaffinity[g]]
+  assert sorted(set(geom_of)) == geoms
+  for g in geoms:
+    mine = np.flatnonzero(geom_of == g)
+    size, t = m.geom_size[g], m.geom_type[g]
+    local = (cores[mine] - d.geom_xpos[g]) @ d.geom_xmat[g].reshape(3, 3)
+    if t == mujoco.mjtGeom.mjGEOM_BOX:    # on the mid-plane across the thinnest side
+      assert np.all(np.abs(local) <= size + 1e-6), (hand, g)
+      np.testing.assert_allclose(local[:, int(np.argmin(size))], 0.0, atol=1e-6)
+      np.testing.assert_allclose(radius[mine], size.min(), rtol=1e-6)
+      spacing = max(size.min(), 0.015)
+    else:  # sphere / capsule: the spheres are its radius, on its axis
+      half = size[1] if t == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0
+      np.testing.assert_allclose(local[:, :2], 0.0, atol=1e-6)
+      assert np.all(np.abs(local[:, 2]) <= half + 1e-6), (hand, g)
+      np.testing.assert_allclose(radius[mine], size[0], rtol=1e-6)
+      spacing = size[0]
+    # surface samples of this geom (world) lie within a sphere's radius plus
+    # the grid's half-diagonal of some sphere
+    u = np.random.default_rng(g).normal(size=(64, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    if t == mujoco.mjtGeom.mjGEOM_BOX:
+      surf = np.clip(u * 10, -1, 1) * size
+    else:
+      surf = size[0] * u + np.outer(np.sign(u[:, 2]), [0.0, 0.0, half])
+    world = d.geom_xpos[g] + surf @ d.geom_xmat[g].reshape(3, 3).T
+    gap = np.min(np.linalg.norm(world[:, None] - cores[mine][None], axis=-1)
+                 - radius[mine][None], axis=1)
+    assert np.all(gap <= spacing * np.sqrt(2) / 2 + 1e-6), (hand, g, gap.max())
+
+
+def test_clearance_rows_pull_the_hand_out_of_the_boxes():
+  """Map points on two opposite faces of a box pull Allegro's fingers through
+  it; the clearance rows trade fingertip residual for depth, and the depth
+  matches float64 NumPy on MuJoCo C's points."""
+  kin = kinematics.load_kinematics("allegro", clearance=True)
+  rng = np.random.default_rng(0)
+  n = 48
+  face = np.stack([np.full(n, 0.03), rng.uniform(-0.03, 0.03, n),
+                   rng.uniform(-0.05, 0.05, n)], 1)
+  pts = np.concatenate([face, face * [-1, 1, 1]]).astype(np.float32)
+  nrm = np.zeros_like(pts)
+  nrm[:n, 0], nrm[n:, 0] = 1.0, -1.0
+  valid = np.ones(2 * n, bool)
+  half = np.array([[0.03, 0.03, 0.06]], np.float32)
+  boxes = (np.zeros((1, 1, 3), np.float32), np.float32([[[1.0, 0, 0, 0]]]),
+           half[None], np.ones((1, 1), np.float32))
+
+  def depth_and_residual(weight):
+    params = solver.SolverParams(clearance_weight=weight, min_approach_z=0.3)
+    out = solver.batched_solver_boxes(kin, params)(pts[None], nrm[None], valid[None],
+                                                   *boxes)
+    h = np.asarray(out["h"])
+    got = pipeline.hand_depth_stats("allegro", h, boxes)["median_depth_mm"]
+    c, _ = _c_points(kin, h[0].astype(np.float64))
+    ref = max(0.0, max(-(_np_box_sdf(x, np.zeros(3), np.eye(3), half[0]) - r)
+                       for x, r in zip(c[kin.clearance_slice], kin.clearance_radius)))
+    np.testing.assert_allclose(got, 1000 * ref, atol=0.02)
+    return ref, float(out["residual"][0])
+
+  # an object without proxies reads "far outside": no clearance rows
+  none = {"box_center": jnp.zeros((2, 3)), "box_quat": jnp.tile(jnp.float32([1, 0, 0, 0]), (2, 1)),
+          "box_half": jnp.zeros((2, 3)), "box_valid": jnp.zeros(2)}
+  phi, grad = jax.value_and_grad(lambda x: solver.field_value(none, x))(jnp.zeros(3))
+  assert float(phi) == 1.0 and np.all(np.asarray(grad) == 0.0)
+
+  deep, res0 = depth_and_residual(0.0)
+  clear, res1 = depth_and_residual(3.0)
+  assert deep > 0.01 and res0 < 1e-3          # the paper's objective: pads met
+  assert clear < 0.5 * deep, (clear, deep)
+  assert res1 > res0 and res1 < 0.03

@@ -47,7 +47,7 @@ def register(subparsers) -> None:
                  help="output folder (default: <maps>/../ik/<hand>)")
   p.add_argument("--objects-dir", default=None,
                  help="objects folder the maps refer to (read only with --set "
-                 "object_sdf=true or proxy_surface=true; default: "
+                 "object_sdf=true, proxy_surface=true or clearance_weight>0; default: "
                  "<maps>/../objects when it exists)")
   p.add_argument("--set", dest="overrides", action="append", default=[],
                  metavar="KEY=VALUE",

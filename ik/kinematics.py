@@ -210,17 +210,19 @@ def _grid(half: float, spacing: float) -> np.ndarray:
   return np.linspace(-half, half, n) if n > 1 else np.zeros(1)
 
 
-def geom_cores(m: mujoco.MjModel, max_spacing: float = 0.015
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def geom_cores(m: mujoco.MjModel, max_spacing: float = 0.01, hand: str = ""
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
   """Spheres that fill each collision geom of the hand, for clearance rows.
 
   A geom is stood in for by spheres on its medial set: a sphere by itself; a
   capsule (radius r, half-length h) by spheres of radius r on its axis, no
   further apart than r; a box by spheres of radius s_min (its least half-size)
-  on its mid-plane across that axis, no further apart than max(s_min,
-  `max_spacing`). A surface point is then outside an object when its sphere
-  centre is at least the radius from it (exact for spheres and capsules up to
-  the spacing; a box's spheres stand out past its edges by at most s_min).
+  on its mid-plane across that axis, inset s_min from the box's sides (so
+  every sphere lies inside the box and the box is read with rounded edges),
+  no further apart than max(s_min, `max_spacing`). A geom is then clear of an
+  object when every sphere centre is at least its radius from it (exact for
+  spheres and capsules up to the spacing; between a thin box's spheres a
+  sharp object corner can pass through).
 
   Returns:
     body: (K,) int32 body ids; local: (K, 3) float32 centres in body frames;
@@ -241,11 +243,13 @@ def geom_cores(m: mujoco.MjModel, max_spacing: float = 0.015
       r = s[k]
       a, b = [i for i in range(3) if i != k]
       spacing = max(r, max_spacing)
-      ua, ub = np.meshgrid(_grid(s[a], spacing), _grid(s[b], spacing), indexing="ij")
+      ua, ub = np.meshgrid(_grid(max(s[a] - r, 0.0), spacing),
+                           _grid(max(s[b] - r, 0.0), spacing), indexing="ij")
       pts = np.zeros((ua.size, 3))
       pts[:, a], pts[:, b] = ua.ravel(), ub.ravel()
     else:
-      raise ValueError(f"hand geom {g} has unsupported type {t} for clearance")
+      raise ValueError(f"hand {hand or '?'}: collision geom {m.geom(g).name or g!r} "
+                       f"has type {t}; clearance supports spheres, capsules and boxes")
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, m.geom_quat[g])
     local.append(m.geom_pos[g] + pts @ rot.reshape(3, 3).T)
@@ -329,7 +333,7 @@ def make_kinematics(spec: HandSpec, n_surface: int = 0, n_contact: int = 0,
   local = np.concatenate([local, core_local])
   clear_radius = np.zeros(0, np.float32)
   if clearance:
-    gb, gl, clear_radius, _ = geom_cores(m)
+    gb, gl, clear_radius, _ = geom_cores(m, hand=spec.name)
     body = np.concatenate([body, gb])
     local = np.concatenate([local, gl])
   chain = _chain_mask(m, body)

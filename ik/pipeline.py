@@ -39,6 +39,7 @@ A finished output whose fingerprint matches is left as is.
 
 from __future__ import annotations
 
+import functools
 import pathlib
 import time
 
@@ -276,23 +277,43 @@ def hand_depth_stats(hand: str, h: np.ndarray, boxes: tuple[np.ndarray, ...],
 
   Returns:
     rows_over_5mm_pct: rows with some geom core more than 5 mm inside;
-    median_depth_mm: median over rows of the deepest core's depth (0 if clear).
+    median_depth_mm: median over rows of the deepest core's depth (0 where
+    the hand is clear, or the row's object has no proxies).
   """
+  m = len(h)
+  if m == 0:
+    return {"rows_over_5mm_pct": 0.0, "median_depth_mm": 0.0}
+  fn = _depth_fn(hand)
+  bs = max(1, min(batch_size, m))
+  parts = []
+  for s in range(0, m, bs):
+    # the last chunk padded to bs rows: one compile
+    chunk = [np.asarray(a[s:s + bs]) for a in (h, *boxes)]
+    pad = bs - len(chunk[0])
+    chunk = [np.concatenate([a, np.repeat(a[-1:], pad, 0)]) if pad else a for a in chunk]
+    parts.append(np.asarray(fn(*chunk))[:bs - pad])
+  depth = np.concatenate(parts)
+  depth = np.where(np.isfinite(depth), np.maximum(depth, 0.0), 0.0)
+  return {"rows_over_5mm_pct": float(100 * np.mean(depth > 5e-3)),
+          "median_depth_mm": float(1000 * np.median(depth))}
+
+
+@functools.lru_cache(maxsize=None)
+def _depth_fn(hand: str):
+  """jit(vmap) of the deepest geom core's depth in the boxes, per row."""
   import jax
   from second_grasp_jax.envs import rewards
-  from second_grasp_jax.ik import kinematics
+  from second_grasp_jax.ik import kinematics, solver
   kin = kinematics.load_kinematics(hand, clearance=True)
   radius = np.asarray(kin.clearance_radius)
+
   def deepest(q, center, quat, half, box_valid):
     c = kinematics.points(kin, q, kin.clearance_slice)
-    return -jax.numpy.min(rewards.box_sdf(c, center, quat, half, box_valid) - radius)
-  fn = jax.jit(jax.vmap(deepest))
-  depth = np.concatenate([np.asarray(fn(h[s:s + batch_size],
-                                        *(a[s:s + batch_size] for a in boxes)))
-                          for s in range(0, len(h), batch_size)])
-  depth = np.where(np.isfinite(depth), np.maximum(depth, 0.0), 0.0)
-  return {"rows_over_5mm_pct": float(100 * np.mean(depth > 5e-3)) if depth.size else 0.0,
-          "median_depth_mm": float(1000 * np.median(depth)) if depth.size else 0.0}
+    field = {"box_center": center, "box_quat": quat, "box_half": half,
+             "box_valid": box_valid}
+    phi = jax.vmap(lambda x: solver.field_value(field, x))(c)
+    return -jax.numpy.min(phi - radius)
+  return jax.jit(jax.vmap(deepest))
 
 
 def jax_points(kin, h):
@@ -315,12 +336,13 @@ def run_ik(maps_dir, hand: str, out_dir=None,
   """Writes pseudo_poses.npz + manifest.json for one hand (module docstring).
 
   `objects_dir` (the objects the maps refer to) is read only with
-  `cfg.object_sdf` or `cfg.proxy_surface` on.
+  `cfg.object_sdf` or `cfg.proxy_surface` on, or `cfg.clearance_weight` > 0.
 
   Raises:
     ValueError: naming the file or array when the contact maps are malformed,
-      or when `object_sdf` or `proxy_surface` is on without a usable
-      `objects_dir`.
+      when `object_sdf`, `proxy_surface` or clearance is on without a usable
+      `objects_dir`, or naming the key when a clearance setting is negative or
+      clearance and `object_sdf` are both on.
   """
   from second_grasp_jax import hands
   from second_grasp_jax.ik import assign
@@ -345,6 +367,9 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     manifest_in = io.read_json(maps_dir / "manifest.json")
   in_sha = io.file_sha256(maps_path)
   objects_sha = ""
+  for key in ("clearance_weight", "clearance_slack"):
+    if cfg[key] < 0:
+      raise ValueError(f"ik.{key}={cfg[key]}: must be >= 0")
   clearance = cfg.clearance_weight > 0
   if clearance and cfg.object_sdf:
     raise ValueError("ik: clearance_weight > 0 reads the objects' collision "
@@ -370,19 +395,20 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     except (OSError, ValueError):
       pass
   t0 = time.time()
-  proxy_stats = None
-  if cfg.proxy_surface:
+  proxy_stats, loaded = None, None
+  if cfg.proxy_surface or clearance:
     from second_grasp_jax.ik import proxy_surface
+    loaded = proxy_surface.load_boxes(objects_dir, maps["object_index"])
+  if cfg.proxy_surface:
     points, normals, proxy_stats = proxy_surface.proxy_surface_maps(
-        objects_dir, maps["object_index"], points, normals, valid)
+        objects_dir, maps["object_index"], points, normals, valid, boxes=loaded)
   sdf, field = None, "grid"
   if cfg.object_sdf:
     sdf = lambda: object_sdf_grids(objects_dir, maps["object_index"],
                                    cfg.sdf_resolution)
   boxes = None
   if clearance:
-    from second_grasp_jax.ik import proxy_surface
-    boxes = proxy_surface.load_boxes(objects_dir, maps["object_index"])[:4]
+    boxes = loaded[:4]
     sdf, field = boxes, "boxes"
   arrays = solve_arrays(spec.name, points, normals, valid, cfg,
                         chunk_dir=out_dir / "chunks", fingerprint=fp, sdf=sdf,

@@ -128,7 +128,8 @@ def load_boxes(objects_dir, object_index: np.ndarray, show_progress: bool = True
       ok.append(True)
     except Exception as e:  # one broken object must not stop the stage
       warn(f"ik: object {records[i].id} ({objects_dir}): no collision proxies "
-           f"({type(e).__name__}: {e}); its maps stay on the mesh surface")
+           f"({type(e).__name__}: {e}); its rows get no proxy terms (maps stay on "
+           "the mesh surface, no clearance rows)")
       boxes.append((np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 3))))
       ok.append(False)
   p = max(1, max(len(h) for _, _, h in boxes))
@@ -147,7 +148,8 @@ def load_boxes(objects_dir, object_index: np.ndarray, show_progress: bool = True
 
 def proxy_surface_maps(objects_dir, object_index: np.ndarray, points: np.ndarray,
                        normals: np.ndarray, valid: np.ndarray,
-                       max_push: float = 0.02, show_progress: bool = True
+                       max_push: float = 0.02, show_progress: bool = True,
+                       boxes: tuple[np.ndarray, ...] | None = None
                        ) -> tuple[np.ndarray, np.ndarray, dict]:
   """Every row's map moved onto its object's proxies (module docstring).
 
@@ -156,6 +158,7 @@ def proxy_surface_maps(objects_dir, object_index: np.ndarray, points: np.ndarray
     object_index: (M,) manifest index of each row's object.
     points, normals: (M, N, 3); valid: (M, N) bool.
     max_push: m, the most a point moves.
+    boxes: `load_boxes(objects_dir, object_index)` when already loaded.
 
   Returns:
     points, normals (M, N, 3) float32, and stats: the share of valid points
@@ -163,8 +166,8 @@ def proxy_surface_maps(objects_dir, object_index: np.ndarray, points: np.ndarray
     those inside (mm), the share moved more than 2 mm, and the median and
     largest push (mm).
   """
-  center, quat, half, box_valid, ok = load_boxes(objects_dir, object_index,
-                                                 show_progress)
+  center, quat, half, box_valid, ok = boxes if boxes is not None else \
+      load_boxes(objects_dir, object_index, show_progress)
   row_valid = np.asarray(valid, bool) & ok[:, None]
   points32 = np.asarray(points, np.float32)
   moved, new_n, t = _batched(float(max_push))(

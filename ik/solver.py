@@ -42,7 +42,10 @@ radius r_k), w min(phi(c_k) - r_k + slack, 0), phi the signed distance to the
 union of the object's proxy boxes. The fingertip rows only place the pad sites,
 so without it the palm and the phalanges are free to sink into the object
 (on `runs/gpu_split`, 55-62 % of the pseudo poses had a hand body more than
-5 mm inside). One-sided: the rows are zero where the hand is clear.
+5 mm inside). One-sided: the rows are zero where the hand is clear, and for
+an empty map (which keeps h0). `finish_iterations` applies only with the
+contact / keep-out rows on (as for pad facing); its finish phase drops
+clearance too.
 
 Optional terms beyond the paper's objective, off by default, judged against the
 local tangent plane of the nearest contact point y (normal n_y) of a hand point s:
@@ -328,8 +331,10 @@ def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
     limit = jnp.asarray(kin.clearance_radius) - params.clearance_slack
     r, jr = _sdf_rows(p[face_stop:], jac[face_stop:], sdf,
                       params.clearance_weight, limit, limit)
-    e.append(r)
-    jrows.append(jr)
+    # an empty map keeps h0 (the fallback's promise): no rows at all
+    any_target = jnp.any(has)
+    e.append(r * any_target)
+    jrows.append(jr * any_target)
   e = jnp.concatenate(e)
   jmat = jnp.concatenate(jrows, axis=0)
   n = jnp.maximum(jnp.sum(has), 1)

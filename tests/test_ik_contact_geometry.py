@@ -233,19 +233,23 @@ def test_geom_cores_fill_the_collision_geoms(hand):
     mine = np.flatnonzero(geom_of == g)
     size, t = m.geom_size[g], m.geom_type[g]
     local = (cores[mine] - d.geom_xpos[g]) @ d.geom_xmat[g].reshape(3, 3)
-    if t == mujoco.mjtGeom.mjGEOM_BOX:    # on the mid-plane across the thinnest side
-      assert np.all(np.abs(local) <= size + 1e-6), (hand, g)
-      np.testing.assert_allclose(local[:, int(np.argmin(size))], 0.0, atol=1e-6)
-      np.testing.assert_allclose(radius[mine], size.min(), rtol=1e-6)
-      spacing = max(size.min(), 0.015)
+    if t == mujoco.mjtGeom.mjGEOM_BOX:
+      # on the mid-plane across the thinnest side, each sphere inside the box
+      r = size.min()
+      k = int(np.argmin(size))
+      np.testing.assert_allclose(local[:, k], 0.0, atol=1e-6)
+      np.testing.assert_allclose(radius[mine], r, rtol=1e-6)
+      assert np.all(np.abs(local) + r <= np.maximum(size, r) + 1e-6), (hand, g)
+      step = max(r, 0.01) / 2                  # the grid's half spacing, at most
+      bound = np.sqrt(2 * max(step, r) ** 2 + r ** 2) - r
     else:  # sphere / capsule: the spheres are its radius, on its axis
       half = size[1] if t == mujoco.mjtGeom.mjGEOM_CAPSULE else 0.0
       np.testing.assert_allclose(local[:, :2], 0.0, atol=1e-6)
       assert np.all(np.abs(local[:, 2]) <= half + 1e-6), (hand, g)
       np.testing.assert_allclose(radius[mine], size[0], rtol=1e-6)
-      spacing = size[0]
-    # surface samples of this geom (world) lie within a sphere's radius plus
-    # the grid's half-diagonal of some sphere
+      bound = np.sqrt(size[0] ** 2 + (size[0] / 2) ** 2) - size[0] if half else 0.0
+    # every surface point of the geom is within `bound` of some sphere (the
+    # spacing's gaps; a box's rounded corners)
     u = np.random.default_rng(g).normal(size=(64, 3))
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     if t == mujoco.mjtGeom.mjGEOM_BOX:
@@ -255,7 +259,7 @@ def test_geom_cores_fill_the_collision_geoms(hand):
     world = d.geom_xpos[g] + surf @ d.geom_xmat[g].reshape(3, 3).T
     gap = np.min(np.linalg.norm(world[:, None] - cores[mine][None], axis=-1)
                  - radius[mine][None], axis=1)
-    assert np.all(gap <= spacing * np.sqrt(2) / 2 + 1e-6), (hand, g, gap.max())
+    assert np.all(gap <= bound + 1e-6), (hand, g, gap.max(), bound)
 
 
 def test_clearance_rows_pull_the_hand_out_of_the_boxes():
@@ -293,8 +297,16 @@ def test_clearance_rows_pull_the_hand_out_of_the_boxes():
   phi, grad = jax.value_and_grad(lambda x: solver.field_value(none, x))(jnp.zeros(3))
   assert float(phi) == 1.0 and np.all(np.asarray(grad) == 0.0)
 
+  # an empty map keeps h0 with clearance on, even where h0 is in the box
+  params = solver.SolverParams(clearance_weight=3.0, min_approach_z=0.3)
+  empty = solver.batched_solver_boxes(kin, params)(pts[None], nrm[None],
+                                                   np.zeros((1, 2 * n), bool), *boxes)
+  np.testing.assert_array_equal(np.asarray(empty["h"]), np.asarray(empty["h0"]))
+
   deep, res0 = depth_and_residual(0.0)
   clear, res1 = depth_and_residual(3.0)
+  assert pipeline.hand_depth_stats("allegro", np.zeros((0, kin.nq)), boxes) == \
+      {"rows_over_5mm_pct": 0.0, "median_depth_mm": 0.0}
   assert deep > 0.01 and res0 < 1e-3          # the paper's objective: pads met
   assert clear < 0.5 * deep, (clear, deep)
   assert res1 > res0 and res1 < 0.03

@@ -384,8 +384,11 @@ def run_ik(maps_dir, hand: str, out_dir=None,
     if "object_index" not in maps:
       raise ValueError(f"{maps_path}: {what} needs the array 'object_index'")
     objects_sha = io.file_sha256(pathlib.Path(objects_dir) / "manifest.json")
+  # the clearance spheres' layout (kinematics.geom_cores) is code, not config:
+  # its version joins the fingerprint while clearance is on
   fp = io.tree_fingerprint(in_sha, spec.name, spec.mjcf, fingerprint_config(cfg), "ik-v1",
-                           *([objects_sha] if objects_sha else []))
+                           *([objects_sha] if objects_sha else []),
+                           *(["clearance-cores-v2"] if clearance else []))
   out_path = out_dir / OUT_FILE
   man_path = out_dir / "manifest.json"
   if out_path.exists() and man_path.exists():

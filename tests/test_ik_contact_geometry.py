@@ -207,6 +207,15 @@ def test_pipeline_proxy_surface_moves_the_maps_of_each_rows_object(tmp_path, cap
                               show_progress=False, sdf=boxes, field="boxes")
   np.testing.assert_allclose(io.read_npz(out)["h"], ref["h"], atol=1e-6)
   assert man["clearance"] == pipeline.hand_depth_stats("allegro", ref["h"], boxes)
+  # in chunks of 2 (a padded last chunk) the figures are the same
+  chunked = pipeline.hand_depth_stats("allegro", ref["h"], boxes, batch_size=2)
+  for k, v in man["clearance"].items():
+    np.testing.assert_allclose(chunked[k], v, atol=1e-4)
+  for key in ("clearance_weight", "clearance_slack"):
+    bad = pipeline.default_config()
+    bad[key] = -0.1
+    with pytest.raises(ValueError, match=f"ik.{key}=-0.1: must be >= 0"):
+      pipeline.run_ik(maps_dir, "allegro", cfg=bad, objects_dir=objects_dir)
   with pytest.raises(ValueError, match="needs the objects' proxy boxes"):
     pipeline.solve_arrays("allegro", pts, nrm, np.ones((3, 32), bool), cfg,
                           show_progress=False)
@@ -239,7 +248,7 @@ def test_geom_cores_fill_the_collision_geoms(hand):
       k = int(np.argmin(size))
       np.testing.assert_allclose(local[:, k], 0.0, atol=1e-6)
       np.testing.assert_allclose(radius[mine], r, rtol=1e-6)
-      assert np.all(np.abs(local) + r <= np.maximum(size, r) + 1e-6), (hand, g)
+      assert np.all(np.abs(local) + r <= size + 1e-6), (hand, g)
       step = max(r, 0.01) / 2                  # the grid's half spacing, at most
       bound = np.sqrt(2 * max(step, r) ** 2 + r ** 2) - r
     else:  # sphere / capsule: the spheres are its radius, on its axis
@@ -301,6 +310,13 @@ def test_clearance_rows_pull_the_hand_out_of_the_boxes():
   params = solver.SolverParams(clearance_weight=3.0, min_approach_z=0.3)
   empty = solver.batched_solver_boxes(kin, params)(pts[None], nrm[None],
                                                    np.zeros((1, 2 * n), bool), *boxes)
+  np.testing.assert_array_equal(np.asarray(empty["h"]), np.asarray(empty["h0"]))
+  # ... and with the keep-out rows reading the boxes too (a box holding the
+  # whole hand, so that the palm's row is active)
+  params = solver.SolverParams(clearance_weight=3.0, keepout_weight=1.0, min_approach_z=0.3)
+  big = boxes[:2] + (np.full((1, 1, 3), 0.3, np.float32),) + boxes[3:]
+  empty = solver.batched_solver_boxes(kin, params)(pts[None], nrm[None],
+                                                   np.zeros((1, 2 * n), bool), *big)
   np.testing.assert_array_equal(np.asarray(empty["h"]), np.asarray(empty["h0"]))
 
   deep, res0 = depth_and_residual(0.0)

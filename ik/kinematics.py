@@ -206,8 +206,9 @@ def fingertip_cores(m: mujoco.MjModel, site_ids: list[int]
 
 def _grid(half: float, spacing: float) -> np.ndarray:
   """Evenly spaced points over [-half, half], no further apart than `spacing`."""
-  n = max(1, int(np.ceil(2 * half / spacing - 1e-9)) + 1) if half > 0 else 1
-  return np.linspace(-half, half, n) if n > 1 else np.zeros(1)
+  if half <= 0:
+    return np.zeros(1)
+  return np.linspace(-half, half, int(np.ceil(2 * half / spacing - 1e-9)) + 1)
 
 
 def geom_cores(m: mujoco.MjModel, max_spacing: float = 0.01, hand: str = ""

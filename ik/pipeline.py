@@ -303,16 +303,14 @@ def _depth_fn(hand: str):
   """jit(vmap) of the deepest geom core's depth in the boxes, per row."""
   import jax
   from second_grasp_jax.envs import rewards
-  from second_grasp_jax.ik import kinematics, solver
+  from second_grasp_jax.ik import kinematics
   kin = kinematics.load_kinematics(hand, clearance=True)
   radius = np.asarray(kin.clearance_radius)
 
   def deepest(q, center, quat, half, box_valid):
+    # inf where the object has no valid box: hand_depth_stats reads it as 0
     c = kinematics.points(kin, q, kin.clearance_slice)
-    field = {"box_center": center, "box_quat": quat, "box_half": half,
-             "box_valid": box_valid}
-    phi = jax.vmap(lambda x: solver.field_value(field, x))(c)
-    return -jax.numpy.min(phi - radius)
+    return -jax.numpy.min(rewards.box_sdf(c, center, quat, half, box_valid) - radius)
   return jax.jit(jax.vmap(deepest))
 
 

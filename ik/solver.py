@@ -298,9 +298,6 @@ def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
   face_stop = p.shape[0] - n_clear
   tips, jtips = p[:f], jac[:f]
   y, has = nearest_targets(tips, points, masks, normals, params.tip_offset)
-  # an empty map keeps h0 (the fallback's promise): the distance-field rows
-  # (keep-out, contact, clearance) are zeroed with the fingertip rows
-  any_target = jnp.any(has)
   e = [((tips - y) * has[:, None]).reshape(-1)]                    # (3F,)
   jrows = [(jtips * has[:, None, None]).reshape(-1, kin.nq)]        # (3F, nq)
   if use_facing:
@@ -318,7 +315,6 @@ def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
     else:
       r, jr = _sdf_rows(p[f:f + 1], jac[f:f + 1], sdf, params.keepout_weight,
                         params.keepout_margin, params.keepout_margin)
-      r, jr = r * any_target, jr * any_target
     e.append(r)
     jrows.append(jr)
   if use_contact:
@@ -329,17 +325,19 @@ def _linearise(kin, h, points, normals, valid, masks, params, sdf=None):
     else:
       r, jr = _sdf_rows(p[f + 1:stop], jac[f + 1:stop], sdf,
                         params.contact_weight, 0.0, params.contact_band)
-      r, jr = r * any_target, jr * any_target
     e.append(r)
     jrows.append(jr)
   if use_clearance:
     limit = jnp.asarray(kin.clearance_radius) - params.clearance_slack
     r, jr = _sdf_rows(p[face_stop:], jac[face_stop:], sdf,
                       params.clearance_weight, limit, limit)
-    e.append(r * any_target)
-    jrows.append(jr * any_target)
-  e = jnp.concatenate(e)
-  jmat = jnp.concatenate(jrows, axis=0)
+    e.append(r)
+    jrows.append(jr)
+  # an empty map keeps h0 (the fallback's promise): no row of any term, the
+  # distance-field ones (keep-out, contact, clearance) included
+  any_target = jnp.any(has)
+  e = jnp.concatenate(e) * any_target
+  jmat = jnp.concatenate(jrows, axis=0) * any_target
   n = jnp.maximum(jnp.sum(has), 1)
   residual = jnp.sqrt(jnp.sum(e[:3 * kin.n_fingers] ** 2) / n)
   return e, jmat, residual, y

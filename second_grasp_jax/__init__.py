@@ -10,6 +10,11 @@ cheap (no JAX or MuJoCo import until a stage is used).
 
 import importlib
 
+from second_grasp_jax import compat as _compat
+
+# Before any stage imports JAX: jaxlib 0.10's CPU Cholesky can deadlock (compat.py).
+_compat.avoid_cpu_lapack_deadlock()
+
 __version__ = "0.1.0"
 __all__ = ["objects", "hands", "contact", "ik", "envs", "train"]
 

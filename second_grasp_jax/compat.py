@@ -12,18 +12,83 @@ threshold, so every log came twice at the same step, the second with a
 steps-per-second over a near-zero interval (2 forced CPU devices: 150,510
 against 4). A lock makes the calls one at a time, so each log counts every
 device's steps once. `train.ppo` installs it.
+
+`avoid_cpu_lapack_deadlock()`: jaxlib 0.10's CPU LAPACK kernels split a batched
+Cholesky (`lapack_spotrf_ffi`) over XLA's intra-op thread pool and wait for the
+pieces. When as many Choleskies run at once as the pool has threads, every
+worker waits for pieces that no thread is left to run, and the program stops
+with no CPU load (gdb: each worker in `jax::ParallelBatchMap` ->
+`absl::BlockingCounter::Wait`). MJX's `impl="jax"` step has three Choleskies
+(`factor_m`, the implicitfast integrator, the Newton solver), so a 2-core box
+stopped at 32 or 64 worlds. With XLA's concurrency-optimised scheduler off, the
+hang did not come back in any run (`scripts/cpu_cholesky_deadlock.py`; counts in
+docs/results/cpu-2026-12-18e-cholesky-deadlock/). `import second_grasp_jax`
+applies it, so this project's entry points get it before JAX starts its CPU
+backend; a user's own setting of the flag, or a flag file, is kept.
 """
 
+from collections.abc import MutableMapping
 import functools
+import importlib.metadata
+import os
+import sys
 import threading
+import warnings
 
-import jax
-import jax.numpy as jnp
-import numpy as np
+CPU_SCHEDULER_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler=false"
+
+
+def _jaxlib_version() -> str:
+  try:
+    return importlib.metadata.version("jaxlib")
+  except importlib.metadata.PackageNotFoundError:
+    return ""
+
+
+def avoid_cpu_lapack_deadlock(environ: MutableMapping[str, str] | None = None,
+                              jaxlib_version: str | None = None) -> bool:
+  """Adds `CPU_SCHEDULER_FLAG` to `XLA_FLAGS` under jaxlib 0.10 (module docstring).
+
+  Only 0.10 was checked for both the hang and the flag (XLA aborts at start-up
+  on a flag it does not know). Left alone: a setting of the flag by the user
+  (either value), and an `XLA_FLAGS` that names a flag file (XLA reads it as a
+  path when it does not start with "-"). XLA reads `XLA_FLAGS` once, when JAX
+  starts its backend; called after that, it warns that the flag comes too late.
+  Idempotent.
+
+  Args:
+    environ: the environment to change (default `os.environ`).
+    jaxlib_version: the installed jaxlib's version (default: looked up).
+
+  Returns:
+    whether the flag was added.
+  """
+  environ = os.environ if environ is None else environ
+  version = _jaxlib_version() if jaxlib_version is None else jaxlib_version
+  if not version.startswith("0.10."):
+    return False
+  flags = environ.get("XLA_FLAGS", "").strip()
+  if flags and not flags.startswith("-"):
+    return False  # a flag file
+  if CPU_SCHEDULER_FLAG.split("=")[0] in flags:
+    return False
+  environ["XLA_FLAGS"] = f"{flags} {CPU_SCHEDULER_FLAG}".strip()
+  bridge = sys.modules.get("jax._src.xla_bridge")  # only if JAX is imported already
+  if environ is os.environ and bridge is not None and bridge.backends_are_initialized():
+    warnings.warn(
+        "second_grasp_jax was imported after JAX started its backend, so XLA did "
+        f"not see {CPU_SCHEDULER_FLAG}: batched Choleskies on the CPU (MJX impl='jax') "
+        "can deadlock under jaxlib 0.10. Import second_grasp_jax before the first JAX "
+        "computation, or set the flag in XLA_FLAGS yourself (envs/README.md).",
+        RuntimeWarning, stacklevel=2)
+  return True
 
 
 def _device_put_replicated(x, devices):
   """Replicates pytree `x` along a new leading axis of size len(devices)."""
+  import jax  # pylint: disable=import-outside-toplevel
+  import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
+  import numpy as np  # pylint: disable=import-outside-toplevel
   devices = list(devices)
   n = len(devices)
 
@@ -41,6 +106,7 @@ def _device_put_replicated(x, devices):
 
 def install() -> None:
   """Defines missing JAX APIs that pinned dependencies still call. Idempotent."""
+  import jax  # pylint: disable=import-outside-toplevel
   if not hasattr(jax, "device_put_replicated"):
     jax.device_put_replicated = _device_put_replicated
 
@@ -70,6 +136,7 @@ def install_legacy_clip() -> None:
   MuJoCo Playground 0.2.0 (the peer in `make bench-env`) still passes them. Only
   the benchmark installs this; our own code uses `min`/`max`. Idempotent.
   """
+  import jax.numpy as jnp  # pylint: disable=import-outside-toplevel
   if getattr(jnp.clip, "_second_grasp_legacy", False):
     return
   clip = jnp.clip

@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+from second_grasp_jax import compat
 from second_grasp_jax import config as cfglib
 from second_grasp_jax import io
 
@@ -98,3 +99,56 @@ def test_quick_benchmarks_leave_the_published_figures_alone(tmp_path):
     src = (repo / rel).read_text()
     assert "bench_output(" in src, rel
     assert not re.search(r'default=[^,)]*docs', src), rel
+
+
+def test_the_cpu_cholesky_flag_is_added_only_where_it_is_known():
+  env = {}
+  assert compat.avoid_cpu_lapack_deadlock(env, "0.10.2")
+  assert env["XLA_FLAGS"] == compat.CPU_SCHEDULER_FLAG
+  assert not compat.avoid_cpu_lapack_deadlock(env, "0.10.2")  # idempotent
+  assert env["XLA_FLAGS"] == compat.CPU_SCHEDULER_FLAG
+  env = {"XLA_FLAGS": " --xla_force_host_platform_device_count=2 "}
+  compat.avoid_cpu_lapack_deadlock(env, "0.10.2")
+  assert env["XLA_FLAGS"] == ("--xla_force_host_platform_device_count=2 "
+                              + compat.CPU_SCHEDULER_FLAG)
+  env = {"XLA_FLAGS": "  "}
+  compat.avoid_cpu_lapack_deadlock(env, "0.10.2")
+  assert env["XLA_FLAGS"] == compat.CPU_SCHEDULER_FLAG
+  # the user's own setting wins, with a value or without (XLA reads that as true)
+  for own in ("--xla_cpu_enable_concurrency_optimized_scheduler=true",
+              "--xla_cpu_enable_concurrency_optimized_scheduler"):
+    env = {"XLA_FLAGS": own}
+    assert not compat.avoid_cpu_lapack_deadlock(env, "0.10.2") and env["XLA_FLAGS"] == own
+  # XLA reads an XLA_FLAGS that does not start with "-" as a flag file's path
+  env = {"XLA_FLAGS": "/tmp/xla_flags.txt"}
+  assert not compat.avoid_cpu_lapack_deadlock(env, "0.10.2")
+  assert env["XLA_FLAGS"] == "/tmp/xla_flags.txt"
+  # other jaxlibs were not checked, and XLA aborts on a flag it does not know
+  for version in ("0.11.2", "0.9.2", ""):
+    env = {}
+    assert not compat.avoid_cpu_lapack_deadlock(env, version) and env == {}
+
+
+def test_concurrent_batched_choleskies_finish_after_importing_the_package():
+  """jaxlib 0.10.2 on the 2-core box: this program never returned without the
+  flag (7 of 7 runs) and returned in 0.9 s with it (3 of 3;
+  docs/results/cpu-2026-12-18e-cholesky-deadlock/)."""
+  repo = pathlib.Path(__file__).resolve().parents[1]
+  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  try:  # on two CPUs: the hang needs a pool no larger than the Choleskies at once
+    run = subprocess.run(
+        [sys.executable, str(repo / "scripts/cpu_cholesky_deadlock.py"), "--apply-fix",
+         "--cpus", "2", "--calls", "5"], capture_output=True, text=True, timeout=180,
+        env=env)
+  except subprocess.TimeoutExpired:
+    pytest.fail("the batched Choleskies deadlocked: the XLA flag did not help or was not set")
+  assert run.returncode == 0 and "done: 5 calls" in run.stdout, run.stderr[-2000:]
+  flags = subprocess.run([sys.executable, "-c", "import os, second_grasp_jax; "
+                          "print(os.environ.get('XLA_FLAGS', ''))"],
+                         capture_output=True, text=True, check=True, env=env,
+                         timeout=120).stdout
+  import importlib.metadata  # pylint: disable=import-outside-toplevel
+  if importlib.metadata.version("jaxlib").startswith("0.10."):
+    assert compat.CPU_SCHEDULER_FLAG in flags
+  else:
+    assert compat.CPU_SCHEDULER_FLAG not in flags

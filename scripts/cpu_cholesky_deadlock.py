@@ -29,15 +29,15 @@ def main() -> None:
   p.add_argument("--apply-fix", action="store_true",
                  help="apply second_grasp_jax's XLA flag before JAX starts")
   p.add_argument("--cpus", type=int, default=0,
-                 help="run on this many of the allowed CPUs (0: all); XLA sizes its pool "
-                      "by them, and the hang needs a pool no larger than the Choleskies "
-                      "that run at once")
+                 help="run on this many of the allowed CPUs (0: all; Linux). XLA sizes "
+                      "its pool by them; the hang needs a pool of at least 2 threads and "
+                      "no larger than the number of Choleskies that run at once")
   p.add_argument("--k", type=int, default=12, help="independent Choleskies per loop body")
   p.add_argument("--batch", type=int, default=32, help="matrices per Cholesky")
   p.add_argument("--n", type=int, default=34, help="matrix size")
   p.add_argument("--calls", type=int, default=20, help="calls of the jitted function")
   args = p.parse_args()
-  if args.cpus > 0:
+  if args.cpus > 0 and hasattr(os, "sched_setaffinity"):
     os.sched_setaffinity(0, sorted(os.sched_getaffinity(0))[:args.cpus])
   if args.apply_fix:
     from second_grasp_jax import compat  # pylint: disable=import-outside-toplevel

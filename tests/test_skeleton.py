@@ -131,10 +131,11 @@ def test_the_cpu_cholesky_flag_is_added_only_where_it_is_known():
 
 def test_concurrent_batched_choleskies_finish_after_importing_the_package():
   """jaxlib 0.10.2 on the 2-core box: this program never returned without the
-  flag (7 of 7 runs) and returned in 0.9 s with it (3 of 3;
+  flag (7 of 7 runs, 4 of them of an earlier copy) and returned in 0.9 s with it (3 of 3;
   docs/results/cpu-2026-12-18e-cholesky-deadlock/)."""
   repo = pathlib.Path(__file__).resolve().parents[1]
-  env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+  # on the CPU backend, whatever the caller's JAX_PLATFORMS
+  env = {**{k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}, "JAX_PLATFORMS": "cpu"}
   try:  # on two CPUs: the hang needs a pool no larger than the Choleskies at once
     run = subprocess.run(
         [sys.executable, str(repo / "scripts/cpu_cholesky_deadlock.py"), "--apply-fix",

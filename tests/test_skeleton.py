@@ -148,8 +148,7 @@ def test_concurrent_batched_choleskies_finish_after_importing_the_package():
                           "print(os.environ.get('XLA_FLAGS', ''))"],
                          capture_output=True, text=True, check=True, env=env,
                          timeout=120).stdout
-  import importlib.metadata  # pylint: disable=import-outside-toplevel
-  if importlib.metadata.version("jaxlib").startswith("0.10."):
+  if compat._jaxlib_version().startswith("0.10."):  # pylint: disable=protected-access
     assert compat.CPU_SCHEDULER_FLAG in flags
   else:
     assert compat.CPU_SCHEDULER_FLAG not in flags

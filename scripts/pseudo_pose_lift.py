@@ -266,16 +266,23 @@ def pose_penetration(m: mujoco.MjModel, idx, qpos: np.ndarray,
   return deepest[True], deepest[False], [per_tip[b] for b in tip_bodies]
 
 
-def scripted_lift(env: lift.LiftEnv, row: int, state, a) -> dict:
-  """One open-loop grasp of bank row `row` from reset state `state` (one world)."""
+def scripted_lift(env: lift.LiftEnv, row: int, state, a, h: np.ndarray | None = None,
+                  m: mujoco.MjModel | None = None) -> dict:
+  """One open-loop grasp of bank row `row` from reset state `state` (one world).
+
+  `h` (6 + fingers,): the pose to grasp at, object frame (default: the row's
+  pseudo pose; the start above the object stays the row's). `m`: the row's
+  model (`env.mj_model_for_row(row)`, options applied), to reuse across calls.
+  """
   idx = env.index
-  m = env.mj_model_for_row(row)
-  apply_options(m, a.opt)
+  if m is None:
+    m = env.mj_model_for_row(row)
+    apply_options(m, a.opt)
   d = mujoco.MjData(m)
   d.qpos[:] = np.asarray(state.data.qpos, np.float64)
   d.ctrl[:] = np.asarray(state.data.ctrl, np.float64)
   mujoco.mj_forward(m, d)
-  h = np.asarray(env.bank.pseudo_h[row], np.float64)
+  h = np.asarray(env.bank.pseudo_h[row] if h is None else h, np.float64)
   obj_q = int(m.jnt_qposadr[m.body_jntadr[idx.object_body]])
   # the spawned object is not turned (the env's yaw noise is off here)
   at_pose, _ = env._yawed_wrist(h[:6].astype(np.float32), np.float32(0.0))  # pylint: disable=protected-access

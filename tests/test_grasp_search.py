@@ -1,0 +1,81 @@
+"""scripts/grasp_search.py: the search space, the score, the finger servos, the table."""
+import importlib.util
+import pathlib
+
+import mujoco
+import numpy as np
+import pytest
+
+_PATH = pathlib.Path(__file__).resolve().parents[1] / "scripts" / "grasp_search.py"
+_spec = importlib.util.spec_from_file_location("grasp_search", _PATH)
+gs = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(gs)
+
+
+def test_the_offsets_move_only_the_wrist():
+  h = np.arange(12, dtype=float)
+  theta = np.array([0.01, -0.02, 0.03, 0.1, -0.2, 0.3, 1.5, 0.5])
+  out = gs.perturbed_pose(h, theta)
+  np.testing.assert_allclose(out[:6], h[:6] + theta[:6])
+  np.testing.assert_array_equal(out[6:], h[6:])
+  np.testing.assert_array_equal(h, np.arange(12))  # the row's pose is not changed
+  assert np.all(gs.LOWER <= gs.START) and np.all(gs.START <= gs.UPPER)
+
+
+def test_the_score_ranks_held_rises_first_and_a_blow_up_last():
+  held = {"finite": True, "rise_m": 0.06, "held": True}
+  thrown = {"finite": True, "rise_m": 3.0, "held": False}  # clipped: not a lift
+  resting = {"finite": True, "rise_m": 0.0, "held": False}
+  blown = {"finite": False, "rise_m": None}
+  low_held = {"finite": True, "rise_m": 0.03, "held": True}
+  assert gs.score(held) == pytest.approx(0.11)
+  assert gs.score(thrown) == pytest.approx(0.02)  # a throw counts as a 2 cm rise at most
+  assert gs.score(held) > gs.score(low_held) > gs.score(thrown) > gs.score(resting)
+  assert gs.score(resting) > gs.score(blown) == -1.0
+
+
+def test_finger_strength_scales_the_servo_force_and_its_limit():
+  xml = """<mujoco><worldbody><body><joint name="j" axis="0 1 0"/><geom size=".01"/>
+  </body></worldbody><actuator><position joint="j" kp="2" forcerange="-1 1"/>
+  <position joint="j" kp="3"/></actuator></mujoco>"""
+  forces = []
+  for strength in (1.0, 2.0):
+    m = mujoco.MjModel.from_xml_string(xml)
+    gs.scale_fingers(m, np.array([0]), strength)
+    d = mujoco.MjData(m)
+    d.ctrl[:] = [0.2, 0.0]
+    mujoco.mj_forward(m, d)
+    forces.append(d.actuator_force.copy())
+    d.ctrl[:] = [5.0, 0.0]  # far past the limit: clamped at the scaled range
+    mujoco.mj_forward(m, d)
+    assert d.actuator_force[0] == pytest.approx(strength)
+  np.testing.assert_allclose(forces[0], [0.4, 0.0])
+  np.testing.assert_allclose(forces[1], [0.8, 0.0])  # the other servo is left alone
+
+
+def test_summarise_counts_finds_and_finds_on_the_part():
+  rows = [{"row": 0, "found": True, "found_at": 10, "pseudo_pose_lifted": False,
+           "best_rise_m": 0.08, "best_sad_cm": 2.0},
+          {"row": 1, "found": True, "found_at": 30, "pseudo_pose_lifted": True,
+           "best_rise_m": 0.10, "best_sad_cm": 7.0},
+          {"row": 2, "found": False, "found_at": None, "pseudo_pose_lifted": False,
+           "best_rise_m": 0.01, "best_sad_cm": None}]
+  table = gs.summarise(rows, ["kettle"] * 3, ["handle", "handle", "body"])
+  assert table["kettle:handle"] == {"rows": 2, "pseudo_pose_lifted": 1, "found": 2,
+                                    "found_on_part": 1, "median_rollouts_found": 20.0,
+                                    "median_best_rise_cm": pytest.approx(9.0)}
+  assert table["kettle:body"]["found"] == 0
+  assert table["kettle:body"]["median_rollouts_found"] is None
+  args = gs.parse_args([str(_PATH.parent), "/tmp/out"])
+  text = gs.markdown(table, args)
+  assert "| kettle:handle | 2 | 1 | 2 | 1 | 20 | 9.0 |" in text
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--population", "4", "--elites", "4"], "elites"),
+    (["--finger-strength", "0"], "finger-strength"),
+])
+def test_bad_search_settings_are_named(argv, message, capsys):
+  with pytest.raises(SystemExit):
+    gs.parse_args([str(_PATH.parent), "/tmp/out", *argv])
+  assert message in capsys.readouterr().err

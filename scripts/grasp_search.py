@@ -60,7 +60,8 @@ def parse_args(argv=None):
   p.add_argument("--names", nargs="*", default=[], help="only these bank rows (kettle_0000#2)")
   p.add_argument("--per-group", type=int, default=4, help="rows per (category, part)")
   p.add_argument("--population", type=int, default=32, help="rollouts per iteration")
-  p.add_argument("--elites", type=int, default=6, help="best rollouts kept per iteration")
+  p.add_argument("--elites", type=int, default=None,
+                 help="best rollouts kept per iteration (default: a fifth of the population)")
   p.add_argument("--iterations", type=int, default=8)
   p.add_argument("--mass-scale", type=float, default=1.0,
                  help="the object's mass and inertia times this")
@@ -75,6 +76,8 @@ def parse_args(argv=None):
   a = p.parse_args(argv)
   if not a.run_dir.is_dir():
     p.error(f"run folder {a.run_dir} does not exist")
+  if a.elites is None:
+    a.elites = max(1, a.population // 5)
   if a.population < 2 or not 1 <= a.elites < a.population:
     p.error(f"--population {a.population} / --elites {a.elites}: need 1 <= elites < population")
   if a.iterations < 1 or a.mass_scale <= 0 or a.finger_strength <= 0:
@@ -108,19 +111,24 @@ def perturbed_pose(h: np.ndarray, theta: np.ndarray) -> np.ndarray:
 def score(res: dict) -> float:
   """Higher is better. Held at the end: the object's rise (clipped) plus a
   bonus; not held: at most a 2 cm rise counts, so an object thrown up by an
-  unstable contact never outranks one the hand lifts."""
+  unstable contact never outranks one the hand lifts. Below that, fingertips
+  on the object after the close (up to 0.01) and their distance to the
+  requested part (up to -0.005) rank the samples that move nothing, so the
+  search has a direction before its first lift."""
   if not res["finite"]:
     return -1.0
   rise = float(np.clip(res["rise_m"], -0.05, 0.2))
-  return rise + 0.05 if res["held"] else min(rise, 0.02)
+  sad = res.get("sad_closed_cm")
+  sad = 50.0 if sad is None or not np.isfinite(sad) else min(sad, 50.0)
+  shaping = 0.002 * res.get("touching_closed", 0) - 1e-4 * sad
+  return (rise + 0.05 if res["held"] else min(rise, 0.02)) + shaping
 
 
 def search_row(env, row: int, state, a, ra, rng: np.random.Generator) -> dict:
   """Cross-entropy search of one bank row; stops at the first lift."""
-  m = env.mj_model_for_row(row)
-  obj = env.index.object_body
-  m.body_mass[obj] *= a.mass_scale
-  m.body_inertia[obj] *= a.mass_scale
+  # the env's own scaling: mass, inertia and what mj_setConst derives from them
+  m = env.mj_model_for_row(row, a.mass_scale)
+  ppl.apply_options(m, ra.opt)
   scale_fingers(m, np.asarray(env.index.finger_ctrl), a.finger_strength)
   h0 = np.asarray(env.bank.pseudo_h[row], np.float64)
   mean, std = START.copy(), (UPPER - LOWER) / 4
@@ -165,7 +173,8 @@ def summarise(results: list[dict], cats: list[str], parts: list[str]) -> dict:
     groups[f"{cats[r['row']]}:{parts[r['row']]}"].append(r)
   return {k: {"rows": len(g), "pseudo_pose_lifted": sum(r["pseudo_pose_lifted"] for r in g),
               "found": sum(r["found"] for r in g),
-              "found_on_part": sum(r["found"] and (r["best_sad_cm"] or 1e9) < 4.0 for r in g),
+              "found_on_part": sum(r["found"] and r["best_sad_cm"] is not None
+                                   and r["best_sad_cm"] < 4.0 for r in g),
               "median_rollouts_found": (float(np.median([r["found_at"] for r in g if r["found"]]))
                                         if any(r["found"] for r in g) else None),
               "median_best_rise_cm": 100 * float(np.median([r["best_rise_m"] or 0.0 for r in g]))}
@@ -178,7 +187,8 @@ def markdown(table: dict, a) -> str:
            f"({a.elites} elites), stopping at the first lift (rose >= {a.lifted} m, hand on "
            f"it); wrist offsets within +-{UPPER[0]} m / +-{UPPER[3]} rad of the pseudo pose, "
            f"squeeze 0-3, preshape 0-1; mass x{a.mass_scale}; finger servos x{a.finger_strength}; max_extent "
-           f"{a.max_extent or 'as made'}; seed {a.seed}. On part: the lifting grasp's SAD < 4 cm.",
+           f"{a.max_extent or 'as made'}; seed {a.seed}. On part: the first lifting grasp's SAD "
+           f"< 4 cm (the search stops at a lift wherever it holds, so a lower bound).",
            "", "| category:part | rows | lifted from the pseudo pose | found | found on part "
            "| median rollouts to find | median best rise (cm) |", "|---|---|---|---|---|---|---|"]
   f = lambda v: "-" if v is None else f"{v:.0f}"

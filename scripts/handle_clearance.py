@@ -21,7 +21,7 @@ regenerated from their record's seed (a run folder keeps no meshes when
 packed); imported objects are read from their `mesh.ply`.
 
 Usage: .venv/bin/python scripts/handle_clearance.py OBJECTS_DIR [OUT.json]
-          [--categories mug kettle] [--res 0.001] [--finger-radius 0.009]
+          [--categories mug kettle] [--res 0.0005] [--finger-radius 0.009]
 Prints a table (per object and per category); OUT.json is written atomically.
 """
 from __future__ import annotations
@@ -49,7 +49,7 @@ def parse_args(argv=None):
   p.add_argument("--collision-dir", type=pathlib.Path, default=None,
                  help="read collision.npz from this objects folder instead (other proxies "
                       "of the same objects)")
-  p.add_argument("--res", type=float, default=0.001, help="m per grid cell")
+  p.add_argument("--res", type=float, default=0.0005, help="m per grid cell")
   p.add_argument("--finger-radius", type=float, default=0.009)
   a = p.parse_args(argv)
   if not a.objects_dir.is_dir():
@@ -133,18 +133,31 @@ def loop_opening(occupied: np.ndarray, handle: np.ndarray | None = None,
 
 def clearance_in(opening: np.ndarray, occupied: np.ndarray, res: float) -> float:
   """Radius (m) of the largest free disc centred in `opening` (H, W) bool, with
-  `occupied` (H, W) bool the solid; 0 when the opening is empty."""
+  `occupied` (H, W) bool the solid; 0 when the opening is empty.
+
+  The distance transform measures to the nearest solid cell's centre; the
+  solid's edge lies up to half a cell nearer, so half a cell is taken off
+  (a flat face between cells would otherwise gain up to a cell): the result
+  is within half a cell of the edge either way."""
   if not opening.any():
     return 0.0
+  if not occupied.any():
+    return np.inf
   dist = ndimage.distance_transform_edt(~occupied) * res
-  return float(dist[opening].max())
+  return float(max(0.0, dist[opening].max() - 0.5 * res))
 
 
 def object_mesh(obj_dir: pathlib.Path, record) -> tuple[trimesh.Trimesh, np.ndarray, list]:
   """(mesh, face_part (F,), part names) of one object."""
   if record.source.startswith("procedural:"):
     lm, _ = categories.generate(record.category, int(record.seed))
-    return lm.to_trimesh(), np.asarray(lm.face_part), list(lm.part_names)
+    mesh = lm.to_trimesh()
+    # a changed generator would pair a new mesh with the old proxies
+    want = (getattr(record, "n_vertices", None), getattr(record, "n_faces", None))
+    if None not in want and want != (len(mesh.vertices), len(mesh.faces)):
+      raise ValueError(f"the regenerated mesh has {len(mesh.vertices)} vertices and "
+                       f"{len(mesh.faces)} faces, the record {want[0]} and {want[1]}")
+    return mesh, np.asarray(lm.face_part), list(lm.part_names)
   mesh = trimesh.load(obj_dir / "mesh.ply", force="mesh")
   return mesh, np.load(obj_dir / "face_part.npy"), list(record.part_names)
 
@@ -183,7 +196,7 @@ def measure(obj_dir: pathlib.Path, record, collision_path: pathlib.Path, res: fl
 def main(argv=None) -> int:
   a = parse_args(argv)
   manifest = objects.load_manifest(a.objects_dir)
-  rows = []
+  rows, failed = [], 0
   for rec in manifest.objects:
     if a.categories and rec.category not in a.categories:
       continue
@@ -193,6 +206,7 @@ def main(argv=None) -> int:
       m = measure(obj_dir, rec, collision, a.res)
     except Exception as e:  # one bad object never stops the rest
       print(f"handle_clearance: {rec.id}: {e}", file=sys.stderr)
+      failed += 1
       continue
     if m is None:
       continue
@@ -202,7 +216,8 @@ def main(argv=None) -> int:
           f"{m['pieces_clearance_mm']:5.1f} mm  proxies "
           f"{m['proxy_clearance_mm']:5.1f} mm  ({m['boxes']} boxes)", flush=True)
   if not rows:
-    print(f"handle_clearance: no objects with a handle in {a.objects_dir}", file=sys.stderr)
+    why = f"{failed} objects failed" if failed else "no objects with a handle"
+    print(f"handle_clearance: {why} in {a.objects_dir}", file=sys.stderr)
     return 2
   r_mm = 1000 * a.finger_radius
   by_cat = collections.defaultdict(list)
@@ -236,7 +251,9 @@ def main(argv=None) -> int:
     io.write_json(a.out, {"objects_dir": str(a.objects_dir), "res": a.res,
                           "finger_radius": a.finger_radius, "categories": summary,
                           "objects": rows})
-  return 0
+  if failed:
+    print(f"handle_clearance: {failed} objects failed (named above)", file=sys.stderr)
+  return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -28,10 +28,15 @@ def test_the_score_ranks_held_rises_first_and_a_blow_up_last():
   resting = {"finite": True, "rise_m": 0.0, "held": False}
   blown = {"finite": False, "rise_m": None}
   low_held = {"finite": True, "rise_m": 0.03, "held": True}
-  assert gs.score(held) == pytest.approx(0.11)
-  assert gs.score(thrown) == pytest.approx(0.02)  # a throw counts as a 2 cm rise at most
+  assert gs.score(held) == pytest.approx(0.11 - 0.005)  # no fingertip on it: SAD counts as 50
+  assert gs.score(thrown) == pytest.approx(0.02 - 0.005)  # a throw counts as 2 cm at most
   assert gs.score(held) > gs.score(low_held) > gs.score(thrown) > gs.score(resting)
   assert gs.score(resting) > gs.score(blown) == -1.0
+  # nothing moved: the samples with more fingertips on it, nearer the part, rank first
+  touching = dict(resting, touching_closed=3, sad_closed_cm=2.0)
+  near = dict(resting, touching_closed=3, sad_closed_cm=1.0)
+  assert gs.score(near) > gs.score(touching) > gs.score(resting)
+  assert gs.score(touching) < gs.score(thrown)
 
 
 def test_finger_strength_scales_the_servo_force_and_its_limit():
@@ -43,7 +48,11 @@ def test_finger_strength_scales_the_servo_force_and_its_limit():
     m = mujoco.MjModel.from_xml_string(xml)
     gs.scale_fingers(m, np.array([0]), strength)
     d = mujoco.MjData(m)
-    d.ctrl[:] = [0.2, 0.0]
+    d.qpos[0] = 0.2
+    d.ctrl[:] = [0.2, 0.2]  # at the target: no force, whatever the gain
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.actuator_force, [0.0, 0.0], atol=1e-12)
+    d.ctrl[:] = [0.4, 0.2]
     mujoco.mj_forward(m, d)
     forces.append(d.actuator_force.copy())
     d.ctrl[:] = [5.0, 0.0]  # far past the limit: clamped at the scaled range
@@ -65,6 +74,7 @@ def test_summarise_counts_finds_and_finds_on_the_part():
                                     "found_on_part": 1, "median_rollouts_found": 20.0,
                                     "median_best_rise_cm": pytest.approx(9.0)}
   assert table["kettle:body"]["found"] == 0
+  assert gs.parse_args([str(_PATH.parent), "/tmp/out", "--population", "4"]).elites == 1
   assert table["kettle:body"]["median_rollouts_found"] is None
   args = gs.parse_args([str(_PATH.parent), "/tmp/out"])
   text = gs.markdown(table, args)
@@ -73,6 +83,7 @@ def test_summarise_counts_finds_and_finds_on_the_part():
 
 @pytest.mark.parametrize("argv, message", [
     (["--population", "4", "--elites", "4"], "elites"),
+  (["--population", "1"], "elites"),
     (["--finger-strength", "0"], "finger-strength"),
 ])
 def test_bad_search_settings_are_named(argv, message, capsys):

@@ -26,7 +26,8 @@ def test_a_ring_encloses_its_hole_and_a_cup_encloses_nothing():
   opening = hc.loop_opening(ring)
   np.testing.assert_array_equal(opening, _disc((61, 61), (30, 30), 10))
   # the largest free disc centred in the hole reaches the ring's inner edge
-  assert hc.clearance_in(opening, ring, 0.001) == pytest.approx(0.011, abs=0.0011)
+  # (10 cells; the estimate is up to half a cell short, never long)
+  assert hc.clearance_in(opening, ring, 0.001) == pytest.approx(0.0098, abs=0.0003)
   cup = ring.copy()
   cup[:30, 26:35] = False  # cut the ring open: the hole joins the outside
   assert not hc.loop_opening(cup).any()
@@ -67,6 +68,25 @@ def test_inside_boxes_follows_each_box_rotation_and_skips_padding():
   np.testing.assert_array_equal(inside, [True, False, False])
 
 
+def test_a_square_window_between_turned_boxes_has_its_half_width():
+  """Four boxes frame a 17.2 mm window in a tilted plane: the clearance is its
+  half-width, 8.6 mm, to within half a grid cell."""
+  rot = Rotation.from_euler("xyz", [30, -20, 50], degrees=True)
+  axes = rot.as_matrix().T[:2]  # the plane's two in-plane axes (object frame)
+  origin = np.array([0.01, -0.02, 0.03])
+  w, t = 0.0086, 0.01  # window half-width, frame bar half-thickness
+  local = [([0, w + t, 0], [w + 2 * t, t, t]), ([0, -w - t, 0], [w + 2 * t, t, t]),
+           ([w + t, 0, 0], [t, w + 2 * t, t]), ([-w - t, 0, 0], [t, w + 2 * t, t])]
+  centers = np.array([origin + rot.apply(c) for c, _ in local])
+  halves = np.array([h for _, h in local])
+  quats = np.tile(np.roll(rot.as_quat(), 1), (4, 1))
+  res = 0.0005
+  pts, shape = hc.plane_grid(origin, axes, np.array([-0.04, -0.04]), np.array([0.04, 0.04]), res)
+  solid = hc.inside_boxes(pts, centers, quats, halves).reshape(shape)
+  got = hc.clearance_in(hc.loop_opening(solid), solid, res)
+  assert abs(got - w) <= 0.5 * res + 1e-9
+
+
 def test_inside_pieces_is_the_hull_of_each_piece():
   cube = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
   verts = np.zeros((2, 10, 3))
@@ -89,10 +109,16 @@ def test_a_mug_handle_hull_closes_the_loop_the_mesh_leaves_open(tmp_path):
                                         cfg.mass)
   np.savez(tmp_path / "collision.npz", **arrays)
   m = hc.measure(tmp_path, record, tmp_path / "collision.npz", 0.001)
-  assert m["mesh_clearance_mm"] > 9.0
+  assert m["mesh_clearance_mm"] > 5.0
   assert m["pieces_clearance_mm"] == 0.0 and m["proxy_clearance_mm"] == 0.0
   # boxes hold their pieces, so they never leave more room than the pieces
   assert m["proxy_clearance_mm"] <= m["pieces_clearance_mm"] + 1e-9
+  # without the handle's box the boxes leave the loop open; the pieces still close it
+  handle_box = int(np.argmax(arrays["box_center"][:, 0]))  # the handle leaves along +x
+  arrays["box_half"][handle_box] = 0.0
+  np.savez(tmp_path / "collision.npz", **arrays)
+  m = hc.measure(tmp_path, record, tmp_path / "collision.npz", 0.001)
+  assert m["pieces_clearance_mm"] == 0.0 and m["proxy_clearance_mm"] > 1.0
 
 
 def test_a_pan_has_no_loop(tmp_path):

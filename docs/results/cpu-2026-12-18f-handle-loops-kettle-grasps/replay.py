@@ -6,7 +6,7 @@ Usage (from the repository root):
       RUN_DIR SEARCH_OUT_DIR [--masses 0.25 0.5 0.75 1.0] [--fingers 2 4]
 Each found row's best theta is rolled out once per condition (the rollouts
 are deterministic); prints one line per row and writes replay.json beside
-the search's rows.jsonl.
+the search's grasp_search.json.
 """
 import argparse
 import json
@@ -49,8 +49,7 @@ def main() -> int:
                                   m=m)["lifted"])
 
   out = []
-  for line in (a.search_dir / "rows.jsonl").read_text().splitlines():
-    r = json.loads(line)
+  for r in json.loads((a.search_dir / "grasp_search.json").read_text())["rows"]:
     if not r["found"]:
       continue
     res = {"name": names[r["row"]],

@@ -151,7 +151,9 @@ def search_row(env, row: int, state, a, ra, rng: np.random.Generator) -> dict:
       rollouts += 1
       s = score(res)
       scores.append(s)
-      if s > best["score"]:
+      # the lift that ends the search is the row's grasp, whatever the shaping
+      # terms gave an earlier sample
+      if s > best["score"] or res["lifted"]:
         best = {"theta": theta.tolist(), "score": s, "result": res}
       if res["lifted"]:
         found_at = rollouts

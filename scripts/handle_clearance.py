@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import hashlib
 import pathlib
 import sys
 
@@ -142,7 +143,7 @@ def clearance_in(opening: np.ndarray, occupied: np.ndarray, res: float) -> float
   if not opening.any():
     return 0.0
   if not occupied.any():
-    return np.inf
+    raise ValueError("no solid cell: the clearance is unbounded")
   dist = ndimage.distance_transform_edt(~occupied) * res
   return float(max(0.0, dist[opening].max() - 0.5 * res))
 
@@ -152,11 +153,14 @@ def object_mesh(obj_dir: pathlib.Path, record) -> tuple[trimesh.Trimesh, np.ndar
   if record.source.startswith("procedural:"):
     lm, _ = categories.generate(record.category, int(record.seed))
     mesh = lm.to_trimesh()
-    # a changed generator would pair a new mesh with the old proxies
-    want = (getattr(record, "n_vertices", None), getattr(record, "n_faces", None))
-    if None not in want and want != (len(mesh.vertices), len(mesh.faces)):
-      raise ValueError(f"the regenerated mesh has {len(mesh.vertices)} vertices and "
-                       f"{len(mesh.faces)} faces, the record {want[0]} and {want[1]}")
+    # A changed generator would pair a new mesh with the old proxies: the
+    # record keeps the sha256 of the mesh.ply it wrote (the same binary export).
+    want = (getattr(record, "hashes", None) or {}).get("mesh")
+    if want is not None:
+      got = hashlib.sha256(trimesh.exchange.ply.export_ply(mesh, encoding="binary")).hexdigest()
+      if got != want:
+        raise ValueError(f"the mesh regenerated from seed {record.seed} is not the one "
+                         f"its record was made from (sha256 {got[:12]} against {want[:12]})")
     return mesh, np.asarray(lm.face_part), list(lm.part_names)
   mesh = trimesh.load(obj_dir / "mesh.ply", force="mesh")
   return mesh, np.load(obj_dir / "face_part.npy"), list(record.part_names)
@@ -186,6 +190,9 @@ def measure(obj_dir: pathlib.Path, record, collision_path: pathlib.Path, res: fl
   # The mesh's loop opening is where a finger passes; each representation is
   # measured there (a proxy that leaves the loop open to the outside is no
   # obstacle, and its own enclosed pockets are not the handle's opening).
+  for name, solid in (("mesh", in_mesh), ("convex pieces", in_pieces), ("boxes", in_boxes)):
+    if not solid.any():
+      raise ValueError(f"the {name} hold no point of the handle's plane ({collision_path})")
   opening = loop_opening(in_mesh, in_handle)
   return {"mesh_clearance_mm": 1000 * clearance_in(opening, in_mesh, res),
           "pieces_clearance_mm": 1000 * clearance_in(opening, in_pieces, res),

@@ -1,6 +1,7 @@
 """scripts/grasp_search.py: the search space, the score, the finger servos, the table."""
 import importlib.util
 import pathlib
+import types
 
 import mujoco
 import numpy as np
@@ -90,3 +91,51 @@ def test_bad_search_settings_are_named(argv, message, capsys):
   with pytest.raises(SystemExit):
     gs.parse_args([str(_PATH.parent), "/tmp/out", *argv])
   assert message in capsys.readouterr().err
+
+
+class _FakeEnv:
+  """What search_row reads of a LiftEnv: the row's model, the finger servos, the pose."""
+
+  def __init__(self, xml):
+    self._xml = xml
+    self.mass_scales = []
+    self.index = types.SimpleNamespace(finger_ctrl=np.array([0]))
+    self.bank = types.SimpleNamespace(pseudo_h=np.zeros((1, 7)))
+
+  def mj_model_for_row(self, row, mass_scale=1.0):
+    self.mass_scales.append(mass_scale)
+    return mujoco.MjModel.from_xml_string(self._xml)
+
+
+def test_search_row_scales_through_the_env_and_keeps_the_lift_it_stops_at(monkeypatch):
+  """The mass goes through env.mj_model_for_row (so mj_setConst sees it); the
+  row's grasp is the lift that ended the search, even when the shaping terms
+  scored an earlier, unlifted sample higher."""
+  env = _FakeEnv("""<mujoco><worldbody><body><joint name="j" axis="0 1 0"/>
+    <geom size=".01"/></body></worldbody>
+    <actuator><position joint="j" kp="2" forcerange="-1 1"/></actuator></mujoco>""")
+  calls, kps = [], []
+
+  def fake_lift(env_, row, state, ra, h=None, m=None):
+    calls.append(np.array(h))
+    kps.append(float(m.actuator_gainprm[0, 0]))
+    n = len(calls)
+    base = {"finite": True, "held": True, "touching_closed": 5, "sad_closed_cm": 0.0,
+            "sad_cm": 1.0, "touching": 5}
+    if n == 2:  # high shaping, just short of a lift
+      return {**base, "rise_m": 0.049, "lifted": False}
+    if n == 3:  # a lift with little shaping: scores below sample 2
+      return {**base, "rise_m": 0.051, "lifted": True, "touching_closed": 0,
+              "sad_closed_cm": 50.0, "sad_cm": 20.0}
+    return {**base, "rise_m": 0.0, "held": False, "lifted": False}
+
+  monkeypatch.setattr(gs.ppl, "scripted_lift", fake_lift)
+  a = gs.parse_args([str(_PATH.parent), "/tmp/out", "--population", "4", "--iterations", "2",
+                     "--mass-scale", "0.25", "--finger-strength", "3"])
+  ra = types.SimpleNamespace(opt={}, squeeze=0.6, preshape=0.0)
+  out = gs.search_row(env, 0, None, a, ra, np.random.default_rng(0))
+  assert env.mass_scales == [0.25]
+  assert kps == [6.0] * 3  # scaled once, reused by every rollout
+  assert out["found"] and out["found_at"] == 3 and out["rollouts"] == 3
+  assert out["best_rise_m"] == 0.051 and out["best_sad_cm"] == 20.0
+  np.testing.assert_allclose(np.array(out["best_theta"])[:6], calls[2][:6])

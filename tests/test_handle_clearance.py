@@ -133,6 +133,15 @@ def test_a_pan_has_no_loop(tmp_path):
   assert hc.measure(tmp_path, record, tmp_path / "collision.npz", 0.002)["mesh_clearance_mm"] == 0
 
 
+def test_a_record_of_another_mesh_is_refused(tmp_path):
+  """A record whose mesh hash is not the regenerated mesh's (a changed
+  generator) is named, not measured against stale proxies."""
+  record = types.SimpleNamespace(source="procedural:mug", category="mug", seed=3,
+                                 part_names=[], hashes={"mesh": "0" * 64})
+  with pytest.raises(ValueError, match="not the one"):
+    hc.measure(tmp_path, record, tmp_path / "collision.npz", 0.002)
+
+
 def test_an_object_without_a_handle_is_skipped(tmp_path):
   record = types.SimpleNamespace(source="procedural:bottle", category="bottle", seed=0,
                                  part_names=[])

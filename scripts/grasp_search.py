@@ -40,8 +40,7 @@ import numpy as np
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
 import pseudo_pose_lift as ppl  # pylint: disable=wrong-import-position
 
-from second_grasp_jax import io, objects  # pylint: disable=wrong-import-position
-from second_grasp_jax.envs import object_bank  # pylint: disable=wrong-import-position
+from second_grasp_jax import io  # pylint: disable=wrong-import-position
 
 # theta's bounds: wrist offsets (m, rad), squeeze (0-3), preshape (0-1)
 LOWER = np.array([-0.06, -0.06, -0.06, -0.6, -0.6, -0.6, 0.0, 0.0])
@@ -201,47 +200,25 @@ def markdown(table: dict, a) -> str:
   return "\n".join(lines) + "\n"
 
 
-def settings_of(a) -> dict:
-  keep = {k: v for k, v in vars(a).items()
-          if k not in ("out_dir", "names", "categories", "parts", "per_group")}
-  return json.loads(json.dumps({k: (str(v) if isinstance(v, pathlib.Path) else v)
-                                for k, v in keep.items()}))
-
-
 def main(argv=None) -> int:
   a = parse_args(argv)
   a.out_dir.mkdir(parents=True, exist_ok=True)
   ra = rollout_args(a)
   env = ppl.load_env(ra)
-  names = list(env.row_names)
-  manifest = objects.load_manifest(a.run_dir / "objects").objects
-  cats = [manifest[int(o)].category for o in np.asarray(env.bank.object_index)]
-  parts = [p or "?" for p in object_bank.row_parts(
-      a.run_dir / "contact", env.bank.object_index, env.bank.intent_index)]
-  if a.names:
-    unknown = sorted(set(a.names) - set(names))
-    if unknown:
-      print(f"grasp_search: no rows named {unknown} in {a.run_dir}", file=sys.stderr)
-      return 2
-    rows = [r for r in range(len(names)) if names[r] in a.names]
-  else:
-    rows = ppl.select_rows(cats, parts, a.categories, a.parts, a.per_group)
-  if not rows:
-    print(f"grasp_search: no rows of categories {a.categories or 'all'} and parts "
-          f"{a.parts or 'all'} in {a.run_dir}", file=sys.stderr)
+  names, cats, parts = ppl.row_labels(env, a.run_dir)
+  rows, why = ppl.chosen_rows(a, names, cats, parts)
+  if why:
+    print(f"grasp_search: {why}", file=sys.stderr)
     return 2
-  settings = settings_of(a)
+  # the arguments a row's result depends on (the same filter as pseudo_pose_lift's)
+  settings = ppl.run_settings(a)
   problem = ppl.resume_problem(a.out_dir, settings)
   if problem:
     print(f"grasp_search: {problem}; use another OUT_DIR", file=sys.stderr)
     return 2
   io.write_json(a.out_dir / ppl.SETTINGS_FILE, settings)
   done_file = a.out_dir / "rows.jsonl"
-  done = {}
-  if done_file.exists():
-    for line in done_file.read_text().splitlines():
-      r = json.loads(line)
-      done[r["row"]] = r
+  done = ppl.kept_rows(done_file)
   reset = jax.jit(env.reset_with_object)
   key = jax.random.PRNGKey(0)
   t0 = time.time()

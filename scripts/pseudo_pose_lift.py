@@ -559,39 +559,56 @@ def resume_problem(out_dir: pathlib.Path, settings: dict) -> str | None:
   return None
 
 
+def row_labels(env: lift.LiftEnv, run_dir: pathlib.Path
+               ) -> tuple[list[str], list[str], list[str]]:
+  """(names, categories, parts) of the env's bank rows, from the run's manifest and maps."""
+  manifest = objects.load_manifest(run_dir / "objects").objects
+  cats = [manifest[int(o)].category for o in np.asarray(env.bank.object_index)]
+  parts = [p or "?" for p in object_bank.row_parts(
+      run_dir / "contact", env.bank.object_index, env.bank.intent_index)]
+  return list(env.row_names), cats, parts
+
+
+def chosen_rows(a, names: list[str], cats: list[str], parts: list[str]
+                ) -> tuple[list[int], str | None]:
+  """(rows, why none): the rows `--names` names, else select_rows' by category and part."""
+  if a.names:
+    unknown = sorted(set(a.names) - set(names))
+    if unknown:
+      return [], f"no rows named {unknown} in {a.run_dir}"
+    return [r for r in range(len(names)) if names[r] in a.names], None
+  rows = select_rows(cats, parts, a.categories, a.parts, a.per_group)
+  if not rows:
+    return [], (f"no rows of categories {a.categories or 'all'} and parts "
+                f"{a.parts or 'all'} in {a.run_dir}")
+  return rows, None
+
+
+def kept_rows(done_file: pathlib.Path) -> dict[int, dict]:
+  """The rows an interrupted run wrote to `done_file` (rows.jsonl), by bank row."""
+  if not done_file.exists():
+    return {}
+  rows = [json.loads(line) for line in done_file.read_text().splitlines()]
+  return {r["row"]: r for r in rows}
+
+
 def main(argv=None) -> int:
   a = parse_args(argv)
   a.out_dir.mkdir(parents=True, exist_ok=True)
   env = load_env(a)
-  names = list(env.row_names)
-  manifest = objects.load_manifest(a.run_dir / "objects").objects
-  cats = [manifest[int(o)].category for o in np.asarray(env.bank.object_index)]
-  parts = [p or "?" for p in object_bank.row_parts(
-      a.run_dir / "contact", env.bank.object_index, env.bank.intent_index)]
-  if a.names:
-    unknown = sorted(set(a.names) - set(names))
-    if unknown:
-      print(f"pseudo_pose_lift: no rows named {unknown} in {a.run_dir}", file=sys.stderr)
-      return 2
-    rows = [r for r in range(len(names)) if names[r] in a.names]
-  else:
-    rows = select_rows(cats, parts, a.categories, a.parts, a.per_group)
-  if not rows:
-    print(f"pseudo_pose_lift: no rows of categories {a.categories or 'all'} and "
-          f"parts {a.parts or 'all'} in {a.run_dir}", file=sys.stderr)
+  names, cats, parts = row_labels(env, a.run_dir)
+  rows, why = chosen_rows(a, names, cats, parts)
+  if why:
+    print(f"pseudo_pose_lift: {why}", file=sys.stderr)
     return 2
   done_file = a.out_dir / "rows.jsonl"
-  done = {}
   settings = run_settings(a)
   problem = resume_problem(a.out_dir, settings)
   if problem:
     print(f"pseudo_pose_lift: {problem}; use another OUT_DIR", file=sys.stderr)
     return 2
   io.write_json(a.out_dir / SETTINGS_FILE, settings)
-  if done_file.exists():
-    for line in done_file.read_text().splitlines():
-      r = json.loads(line)
-      done[r["row"]] = r
+  done = kept_rows(done_file)
   opposition = opposition_by_map_row(a)
   bank_key = lambda r: (int(env.bank.object_index[r]), int(env.bank.intent_index[r]))
   reset = jax.jit(env.reset_with_object)

@@ -97,17 +97,24 @@ def test_inside_pieces_is_the_hull_of_each_piece():
                                 [True, False, False])
 
 
-def test_a_mug_handle_hull_closes_the_loop_the_mesh_leaves_open(tmp_path):
-  """The 'parts' decomposition boxes the whole handle as one hull: the mesh
-  lets a finger through its loop, that proxy does not."""
-  record = types.SimpleNamespace(source="procedural:mug", category="mug", seed=3,
-                                 part_names=[])
-  lm, _ = categories.generate("mug", 3)
+def _parts_proxies(category, seed, path):
+  """(record, arrays): a procedural object's record and its 'parts' collision
+  arrays (a hull per labelled part; no CoACD), saved to `path`."""
+  record = types.SimpleNamespace(source=f"procedural:{category}", category=category,
+                                 seed=seed, part_names=[])
+  lm, _ = categories.generate(category, seed)
   cfg = dataset.default_config()
   col_cfg = ConfigDict({**cfg.collision.to_dict(), "method": "parts"})
   arrays, _ = collision.build_collision(lm.to_trimesh(), np.asarray(lm.face_part), col_cfg,
                                         cfg.mass)
-  np.savez(tmp_path / "collision.npz", **arrays)
+  np.savez(path, **arrays)
+  return record, arrays
+
+
+def test_a_mug_handle_hull_closes_the_loop_the_mesh_leaves_open(tmp_path):
+  """The 'parts' decomposition boxes the whole handle as one hull: the mesh
+  lets a finger through its loop, that proxy does not."""
+  record, arrays = _parts_proxies("mug", 3, tmp_path / "collision.npz")
   m = hc.measure(tmp_path, record, tmp_path / "collision.npz", 0.001)
   assert m["mesh_clearance_mm"] > 5.0
   assert m["pieces_clearance_mm"] == 0.0 and m["proxy_clearance_mm"] == 0.0
@@ -122,14 +129,7 @@ def test_a_mug_handle_hull_closes_the_loop_the_mesh_leaves_open(tmp_path):
 
 
 def test_a_pan_has_no_loop(tmp_path):
-  record = types.SimpleNamespace(source="procedural:pan", category="pan", seed=0,
-                                 part_names=[])
-  lm, _ = categories.generate("pan", 0)
-  cfg = dataset.default_config()
-  col_cfg = ConfigDict({**cfg.collision.to_dict(), "method": "parts"})
-  arrays, _ = collision.build_collision(lm.to_trimesh(), np.asarray(lm.face_part), col_cfg,
-                                        cfg.mass)
-  np.savez(tmp_path / "collision.npz", **arrays)
+  record, _ = _parts_proxies("pan", 0, tmp_path / "collision.npz")
   assert hc.measure(tmp_path, record, tmp_path / "collision.npz", 0.002)["mesh_clearance_mm"] == 0
 
 

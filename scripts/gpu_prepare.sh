@@ -9,7 +9,8 @@
 #                     trimmed for the transfer (scripts/pack_run.sh)
 #   runs/gpu_cut, runs/gpu_split   the box-split experiment (below)
 #   runs/gpu_big      runs/gpu_split's stages + the fourteenth session's exported
-#                     policy in init/ (the size experiment, docs/gpu.md)
+#                     policy in init/ (the size experiment, docs/gpu.md), and
+#                     ik_hook/ (pseudo poses with the mugs' hook grips)
 # Each step is skipped when its output exists. RUNS picks the run folders
 # (default all; name the folders each needs too: gpu_cut needs gpu,
 # gpu_split_ft and gpu_big need gpu_split), e.g.
@@ -100,6 +101,13 @@ if want gpu_big && [ ! -d runs/gpu_big ] && [ -d runs/gpu_split ]; then
   mkdir -p runs/gpu_big/init
   cp docs/results/gpu-2026-12-17/policy/policy.json \
     docs/results/gpu-2026-12-17/policy/policy.npz runs/gpu_big/init/
+fi
+# The hook pseudo poses of the mugs' handle rows (twenty-ninth session,
+# docs/results/cpu-2026-12-24-kettle-hook/): read by a run through
+# data.pseudo_pose_dir=runs/gpu_big/ik_hook
+if want gpu_big && [ -d runs/gpu_big ] && [ ! -d runs/gpu_big/ik_hook ]; then
+  $PY scripts/hook_pseudo_poses.py runs/gpu_big \
+    docs/results/cpu-2026-12-24-kettle-hook/hook_mugs runs/gpu_big/ik_hook
 fi
 du -sh .whl .wc0 .wc1 .wc2 .wc3 .wc4 .wc5 runs/gpu runs/gpu_cut runs/gpu_split runs/gpu_split_ft \
   runs/gpu_big 2>/dev/null || true  # some are not made

@@ -159,7 +159,16 @@ def test_box_split_enters_the_objects_fingerprint_only_when_on(monkeypatch, tmp_
   assert pipeline.fingerprints(on)["objects"] != pipeline.fingerprints(off)["objects"]
   # The setting reaches the objects stage's own config.
   assert _objects_stage_overrides(monkeypatch, tmp_path, on, "make_dataset") == {
-      "collision.split_min_gain": 0.05}
+      "collision.split_min_gain": 0.05, "collision.handle_arcs": 0}
+
+
+def test_handle_arcs_enter_the_objects_fingerprint_only_when_on(monkeypatch, tmp_path):
+  off = config.load("cpu-smoke")
+  on = config.load("cpu-smoke", ["objects.collision_handle_arcs=4"])
+  assert "collision_handle_arcs" not in pipeline.stage_inputs("objects", off)
+  assert pipeline.fingerprints(on)["objects"] != pipeline.fingerprints(off)["objects"]
+  assert _objects_stage_overrides(monkeypatch, tmp_path, on, "make_dataset") == {
+      "collision.split_min_gain": 0.0, "collision.handle_arcs": 4}
 
 
 def _objects_stage_overrides(monkeypatch, tmp_path, cfg, maker: str) -> dict:

@@ -69,6 +69,10 @@ def _base() -> dict[str, Any]:
           # The objects stage's collision.split_min_gain: cut a piece's box when
           # one plane saves this share of the object's box volume (0: off).
           "collision_split_min_gain": 0.0,
+          # The objects stage's collision.handle_arcs: cut each loop handle (a
+          # mug's, a kettle's) into this many pieces along its curve so its
+          # boxes leave the loop open to a finger (0: off).
+          "collision_handle_arcs": 0,
       },
       "render": _stage_default("render"),
       "contact": _stage_default("contact"),

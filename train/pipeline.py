@@ -80,7 +80,8 @@ def stage_inputs(stage: str, cfg: cfglib.ConfigDict) -> Any:
   if stage == "objects":
     # An option at its "off" default is left out, so runs made before it
     # keep their fingerprints.
-    off_when_unset = ("collision_split_min_gain", "import_scale_extent")
+    off_when_unset = ("collision_split_min_gain", "collision_handle_arcs",
+                      "import_scale_extent")
     d = {k: v for k, v in cfg.objects.to_dict().items()
          if k != "workers" and not (k in off_when_unset and not v)}
     # The split matters only for imported meshes. Procedural runs keep the
@@ -249,7 +250,8 @@ def _objects(ctx: Context) -> None:
   from second_grasp_jax import objects
   c = ctx.cfg.objects
   out = ctx.dirs["objects"]
-  overrides = {"collision.split_min_gain": c.collision_split_min_gain}
+  overrides = {"collision.split_min_gain": c.collision_split_min_gain,
+               "collision.handle_arcs": c.collision_handle_arcs}
   if c.import_scale_extent:
     overrides["imports.scale_extent"] = c.import_scale_extent
   if c.import_dir:

@@ -171,7 +171,7 @@ def _cache_key(mesh: trimesh.Trimesh, cfg: ConfigDict) -> str:
   h.update(np.ascontiguousarray(mesh.faces, np.int64).tobytes())
   # Only what CoACD sees: the cache outlives changes of the later steps.
   settings = {k: v for k, v in cfg.to_dict().items()
-              if k not in ("cache_dir", "split_min_gain")}
+              if k not in ("cache_dir", "split_min_gain", "handle_arcs")}
   h.update(json.dumps(settings, sort_keys=True).encode())
   return h.hexdigest()[:32]
 
@@ -350,14 +350,167 @@ def split_loose_pieces(pieces: list[np.ndarray], max_pieces: int, min_gain: floa
   return pieces
 
 
+def _plane_of_least_spread(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+  """(origin (3,), axes (2, 3)): the plane through `points` (N, 3) they spread
+  least from (their two principal directions)."""
+  origin = points.mean(0)
+  _, _, vt = np.linalg.svd(points - origin, full_matrices=False)
+  return origin, vt[:2]
+
+
+def _angular_cover(points: np.ndarray, centre: np.ndarray) -> tuple[float, float]:
+  """(cover, start): the angle (rad) `points` (N, 2) span about `centre` (2,)
+  outside their largest angular gap, and the angle where that span begins."""
+  angle = np.sort(np.arctan2(points[:, 1] - centre[1], points[:, 0] - centre[0]))
+  gaps = np.diff(np.concatenate([angle, angle[:1] + 2 * np.pi]))
+  g = int(np.argmax(gaps))
+  return float(2 * np.pi - gaps[g]), float(angle[(g + 1) % len(angle)])
+
+
+def loop_opening_centre(flat: np.ndarray, min_cover: float, is_free, grid: int = 15,
+                        min_share: float = 0.2) -> np.ndarray | None:
+  """The free point (2,) of the handle's bounding rectangle farthest from the
+  handle among those the handle's points `flat` (N, 2) wrap by at least
+  `min_cover` rad, or None when there is none at least `min_share` of the
+  rectangle's shorter side from the handle (no loop).
+
+  `is_free` maps `(K, 2)` points to `(K,)` bool: outside the object. It
+  matters because a solid's surface, projected, surrounds its own inside (a
+  screwdriver's handle "wraps" its axis). So does the distance: seen from a
+  point on an arc of angle a, the arc wraps pi + a/2, so points next to a
+  shallow arc's inside are wrapped far too."""
+  from scipy.spatial import cKDTree
+  lo, hi = flat.min(0), flat.max(0)
+  u, v = np.meshgrid(*[np.linspace(lo[i], hi[i], grid + 2)[1:-1] for i in range(2)])
+  candidates = np.stack([u.ravel(), v.ravel()], axis=1)
+  dist = cKDTree(flat).query(candidates)[0]
+  far = dist > min_share * float(np.min(hi - lo))
+  if not far.any():
+    return None
+  candidates, dist = candidates[far], dist[far]
+  free = np.asarray(is_free(candidates), bool)
+  best, best_dist = None, 0.0
+  for c, d in zip(candidates[free], dist[free]):
+    if d > best_dist and _angular_cover(flat, c)[0] >= min_cover:
+      best, best_dist = c, d
+  return best
+
+
+def loop_handle_arcs(mesh: trimesh.Trimesh, handle_faces: np.ndarray, n_arcs: int,
+                     min_cover: float = 1.25 * np.pi, res: float = 0.001
+                     ) -> dict[str, np.ndarray | list[np.ndarray]] | None:
+  """A loop handle cut into `n_arcs` convex pieces along its curve, or None.
+
+  A box round a curved piece of a handle fills the corner of the loop's
+  opening, so the two or three pieces CoACD gives a mug's handle close it to
+  a finger. Here the handle's faces are sorted by their angle about the
+  opening's centre in the handle's plane (the plane of least spread;
+  `loop_opening_centre`) and cut into `n_arcs` equal angular sectors over
+  the angles the handle covers. Each piece is the hull of one sector's faces'
+  vertices; neighbours share the faces' boundary vertices, so the pieces meet.
+
+  Args:
+    mesh: the object mesh. handle_faces: `(F,)` bool, the handle part's faces.
+    n_arcs: the number of pieces (>= 2).
+    min_cover: the least angle (rad) the handle must wrap round the centre to
+      count as a loop; a straight handle (a pan's) wraps about pi.
+    res: the spacing (m) of the opening's sample points.
+
+  Returns:
+    None when the handle is no loop, else a dict:
+      pieces: `n_arcs` point sets `(Vi, 3)`;
+      frame: `(3, 3)` columns: the outward direction (in the plane, from the
+        body side of the opening to the handle's far side), the plane's
+        normal, and their cross product;
+      opening: `(K, 3)` points of the plane in the loop's opening (outside
+        the mesh, wrapped by the handle by at least `min_cover`).
+  """
+  handle_faces = np.asarray(handle_faces, bool)
+  if n_arcs < 2 or handle_faces.sum() < 4 * n_arcs:
+    return None
+  verts = np.asarray(mesh.vertices, np.float64)
+  faces = np.asarray(mesh.faces)[handle_faces]
+  used = np.unique(faces)
+  origin, axes = _plane_of_least_spread(verts[used])
+  flat = (verts[used] - origin) @ axes.T
+  centre = loop_opening_centre(
+      flat, min_cover, lambda c: ~mesh.contains(origin + np.asarray(c) @ axes))
+  if centre is None:
+    return None
+  face_flat = (verts[faces].mean(1) - origin) @ axes.T
+  cover, start = _angular_cover(face_flat, centre)
+  rel = np.mod(np.arctan2(face_flat[:, 1] - centre[1], face_flat[:, 0] - centre[0])
+               - start, 2 * np.pi)
+  sector = np.minimum((rel / (cover / n_arcs)).astype(int), n_arcs - 1)
+  pieces = [hull_vertices(verts[np.unique(faces[sector == k])]) for k in range(n_arcs)]
+  if not all(len(p) >= 4 for p in pieces):
+    return None
+  # the handle's far side: opposite the middle of the gap (the body's side)
+  away = start + 0.5 * cover
+  out = np.cos(away) * axes[0] + np.sin(away) * axes[1]
+  normal = np.cross(axes[0], axes[1])
+  frame = np.stack([out, normal, np.cross(out, normal)], axis=1)
+  lo, hi = flat.min(0), flat.max(0)
+  u, v = np.meshgrid(np.arange(lo[0], hi[0], res), np.arange(lo[1], hi[1], res))
+  grid = np.stack([u.ravel(), v.ravel()], axis=1)
+  wrapped = np.array([_angular_cover(flat, g)[0] >= min_cover for g in grid], bool)
+  points = origin + grid[wrapped] @ axes
+  opening = points[~mesh.contains(points)] if len(points) else points
+  return {"pieces": pieces, "frame": frame, "opening": opening}
+
+
+def box_in_frame(points: np.ndarray, rot: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+  """The box of `(N, 3)` points with the axes of `rot` `(3, 3)` (columns):
+  center `(3,)`, quat `(4,)` (w, x, y, z), half extents `(3,)`."""
+  rot = np.asarray(rot, np.float64)
+  if np.linalg.det(rot) < 0:
+    rot = rot * np.array([1.0, 1.0, -1.0])
+  local = np.asarray(points, np.float64) @ rot
+  lo, hi = local.min(0), local.max(0)
+  return rot @ ((lo + hi) / 2), matrix_to_quat(rot), (hi - lo) / 2
+
+
+def _count_inside(points: np.ndarray, center: np.ndarray, quat: np.ndarray,
+                  half: np.ndarray) -> int:
+  rot = Rotation.from_quat(np.asarray(quat, np.float64)[[1, 2, 3, 0]]).as_matrix()
+  return int(np.sum(np.all(np.abs((points - center) @ rot) <= half, axis=1)))
+
+
+def without_handle(pieces: list[np.ndarray], mesh: trimesh.Trimesh,
+                   handle_faces: np.ndarray, min_points: int = 4) -> list[np.ndarray]:
+  """The pieces with their handle points left out (the hull of the rest).
+
+  A point is the handle's when its nearest mesh vertex is a handle vertex. A
+  piece with fewer than `min_points` other points is dropped: it was the
+  handle's. CoACD pieces that join a handle's root to the body wall keep the
+  wall, so the body stays closed where the handle meets it."""
+  from scipy.spatial import cKDTree
+  is_handle = np.zeros(len(mesh.vertices), bool)
+  is_handle[np.unique(np.asarray(mesh.faces)[np.asarray(handle_faces, bool)])] = True
+  tree = cKDTree(np.asarray(mesh.vertices))
+  kept = []
+  for p in pieces:
+    body = p[~is_handle[tree.query(p)[1]]]
+    if len(body) >= min_points and _hull_volume(body) > 0:
+      kept.append(hull_vertices(body))
+  return kept
+
+
 def pack_pieces(pieces: list[np.ndarray], max_pieces: int, max_verts: int,
-                min_box_half: float) -> dict[str, np.ndarray]:
+                min_box_half: float, keep_out: np.ndarray | None = None,
+                frame: np.ndarray | None = None) -> dict[str, np.ndarray]:
   """The padded piece and box arrays of `collision.npz` (module docstring).
 
   Args:
     pieces: at most `max_pieces` convex pieces, `(Vi, 3)` each.
     max_pieces, max_verts: the padding sizes P and V.
     min_box_half: the smallest box half-size (m) a flat piece gets.
+    keep_out, frame: `(K, 3)` points boxes should not hold (a loop handle's
+      opening) and `(3, 3)` axes: a piece whose minimum-volume box holds some
+      takes the box with these axes instead when that holds fewer. A round
+      body's box turned corner-on to its handle is what this mends; boxed
+      along the handle's outward direction, it ends at the body's surface.
   """
   piece_verts = np.zeros((max_pieces, max_verts, 3), np.float32)
   piece_nverts = np.zeros((max_pieces,), np.int32)
@@ -369,6 +522,10 @@ def pack_pieces(pieces: list[np.ndarray], max_pieces: int, max_verts: int,
     piece_verts[i, :len(verts)] = verts
     piece_nverts[i] = len(verts)
     c, q, h = oriented_box(verts)
+    if keep_out is not None and len(keep_out) and _count_inside(keep_out, c, q, h):
+      c2, q2, h2 = box_in_frame(verts, frame)
+      if _count_inside(keep_out, c2, q2, h2) < _count_inside(keep_out, c, q, h):
+        c, q, h = c2, q2, h2
     # A flat piece still gets a proper box (a zero half-size reads as padding).
     box_center[i], box_quat[i], box_half[i] = c, q, np.maximum(h, min_box_half)
   return dict(piece_verts=piece_verts, piece_nverts=piece_nverts, box_center=box_center,
@@ -377,7 +534,8 @@ def pack_pieces(pieces: list[np.ndarray], max_pieces: int, max_verts: int,
 
 def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: ConfigDict,
                     mass_cfg: ConfigDict, cache_dir: pathlib.Path | None = None,
-                    name: str = "mesh", pieces: list[np.ndarray] | None = None
+                    name: str = "mesh", pieces: list[np.ndarray] | None = None,
+                    handle_part: int | None = None
                     ) -> tuple[dict[str, np.ndarray], str]:
   """All `collision.npz` arrays for one object (see the module docstring).
 
@@ -389,6 +547,10 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
     name: the object's name for warnings.
     pieces: precomputed convex pieces (`(Vi, 3)` each, object frame), e.g. the
       CoACD pieces shipped with DexGraspNet; None: decompose per `cfg.method`.
+    handle_part: the index in `face_part` of the object's `handle` part, if
+      it has one. With `cfg.handle_arcs` > 0 and a loop handle, the handle is
+      `loop_handle_arcs`' pieces and the rest of the budget goes to the other
+      pieces without their handle points (`without_handle`).
 
   Returns:
     (arrays, method): the arrays and the decomposition method that was used.
@@ -397,8 +559,23 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
     method = "source_pieces"
   else:
     pieces, method = convex_pieces(mesh, face_part, cfg, cache_dir, name)
-  pieces = _merge_extra(pieces, cfg.max_pieces)
-  pieces = split_loose_pieces(pieces, cfg.max_pieces, cfg.split_min_gain)
-  arrays = pack_pieces(pieces, cfg.max_pieces, cfg.max_piece_verts, cfg.min_box_half)
+  loop = None
+  n_arcs = int(cfg.get("handle_arcs", 0))
+  if n_arcs > 0 and face_part is not None and handle_part is not None:
+    handle_faces = np.asarray(face_part) == handle_part
+    if n_arcs >= cfg.max_pieces:
+      raise ValueError(f"collision.handle_arcs={n_arcs} leaves no piece of the "
+                       f"max_pieces={cfg.max_pieces} for the rest of the object")
+    loop = loop_handle_arcs(mesh, handle_faces, n_arcs)
+  if loop is not None:
+    rest = without_handle(pieces, mesh, handle_faces) or [np.asarray(mesh.vertices)]
+    budget = cfg.max_pieces - n_arcs
+    rest = split_loose_pieces(_merge_extra(rest, budget), budget, cfg.split_min_gain)
+    arrays = pack_pieces(rest + loop["pieces"], cfg.max_pieces, cfg.max_piece_verts,
+                         cfg.min_box_half, keep_out=loop["opening"], frame=loop["frame"])
+  else:
+    pieces = _merge_extra(pieces, cfg.max_pieces)
+    pieces = split_loose_pieces(pieces, cfg.max_pieces, cfg.split_min_gain)
+    arrays = pack_pieces(pieces, cfg.max_pieces, cfg.max_piece_verts, cfg.min_box_half)
   arrays.update(mass_properties(mesh, mass_cfg.density, mass_cfg.min_mass, mass_cfg.max_mass))
   return arrays, method

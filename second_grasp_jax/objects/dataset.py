@@ -57,6 +57,11 @@ def default_config() -> ConfigDict:
           # the object's total box volume (collision.split_loose_pieces); 0: off.
           # Off keeps the datasets made before it byte for byte.
           split_min_gain=0.0,
+          # > 0: a loop handle (a mug's, a kettle's) is cut into this many
+          # pieces along its curve (collision.loop_handle_arcs), so its boxes
+          # leave the loop open to a finger; 0: off (datasets made before it
+          # stay valid byte for byte).
+          handle_arcs=0,
           cache_dir="",  # CoACD cache; "" = <out>/.cache/coacd (share one across runs)
       ),
       mass=dict(density=500.0, min_mass=0.02, max_mass=1.5),  # kg/m^3, kg
@@ -86,7 +91,7 @@ def _collision_key(cfg: ConfigDict) -> dict:
   """The collision settings that change the output (not where the cache lives;
   the box split only when on, so records made before it stay valid)."""
   return {k: v for k, v in cfg.collision.to_dict().items()
-          if k != "cache_dir" and not (k == "split_min_gain" and not v)}
+          if k != "cache_dir" and not (k in ("split_min_gain", "handle_arcs") and not v)}
 
 
 # --------------------------------------------------------------------------- files
@@ -230,8 +235,11 @@ def _write_object(out: pathlib.Path, object_id: str, mesh: trimesh.Trimesh,
   obj_dir = out / object_id
   obj_dir.mkdir(parents=True, exist_ok=True)
   cache_dir = pathlib.Path(cfg.collision.cache_dir or out / ".cache" / "coacd")
-  arrays, method = coll.build_collision(mesh, face_part, cfg.collision, cfg.mass,
-                                        cache_dir=cache_dir, name=object_id, pieces=pieces)
+  part_names = list(fields.get("part_names", []))
+  arrays, method = coll.build_collision(
+      mesh, face_part, cfg.collision, cfg.mass, cache_dir=cache_dir, name=object_id,
+      pieces=pieces,
+      handle_part=part_names.index("handle") if "handle" in part_names else None)
   _write_ply(obj_dir / "mesh.ply", mesh)
   _write_npy(obj_dir / "face_part.npy", np.asarray(face_part, np.int32))
   write_npz_stable(obj_dir / "collision.npz", **arrays)

@@ -11,16 +11,18 @@
 #   runs/gpu_big      runs/gpu_split's stages + the fourteenth session's exported
 #                     policy in init/ (the size experiment, docs/gpu.md), and
 #                     ik_hook/ (pseudo poses with the mugs' hook grips)
+#   runs/gpu_arcs     the same with the loop handles cut along their curve
+#                     (objects.collision_handle_arcs=4), init/ and ik_hook/
 # Each step is skipped when its output exists. RUNS picks the run folders
 # (default all; name the folders each needs too: gpu_cut needs gpu,
-# gpu_split_ft and gpu_big need gpu_split), e.g.
-#   RUNS="gpu_split gpu_big" bash scripts/gpu_prepare.sh   # about 15 minutes
+# gpu_split_ft, gpu_big and gpu_arcs need gpu_split), e.g.
+#   RUNS="gpu_split gpu_big gpu_arcs" bash scripts/gpu_prepare.sh   # about 20 minutes
 # Each pipeline run takes about 15 minutes on the 2-core box; start it first
 # thing in a session.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
-RUNS=${RUNS:-gpu gpu_cut gpu_split gpu_split_ft gpu_big}
+RUNS=${RUNS:-gpu gpu_cut gpu_split gpu_split_ft gpu_big gpu_arcs}
 want() { case " $RUNS " in *" $1 "*) return 0 ;; *) return 1 ;; esac; }
 copy_stages() {  # SRC DST: a run folder's stages without its train/ and eval/
   mkdir -p "$2"
@@ -109,5 +111,26 @@ if want gpu_big && [ -d runs/gpu_big ] && [ ! -d runs/gpu_big/ik_hook ]; then
   $PY scripts/hook_pseudo_poses.py runs/gpu_big \
     docs/results/cpu-2026-12-24-kettle-hook/hook_mugs runs/gpu_big/ik_hook
 fi
+# Loop handles cut along their curve (thirtieth session,
+# docs/results/cpu-2026-12-25-handle-arcs/): the split stages with
+# objects.collision_handle_arcs=4 as well (only the mugs' and kettles' boxes
+# differ), the same init/ as runs/gpu_big, and ik_hook/ from the hook search
+# run on these boxes.
+if want gpu_arcs && [ ! -d runs/gpu_arcs ]; then
+  mkdir -p runs/gpu_arcs_full/objects
+  [ -d runs/gpu_split_full/objects/.cache ] && [ ! -d runs/gpu_arcs_full/objects/.cache ] \
+    && cp -a runs/gpu_split_full/objects/.cache runs/gpu_arcs_full/objects/
+  .venv/bin/second-grasp pipeline --config gpu --run-dir runs/gpu_arcs_full \
+    --set objects.workers=2 --set objects.collision_split_min_gain=0.05 \
+    --set objects.collision_handle_arcs=4 --until ik
+  bash scripts/pack_run.sh runs/gpu_arcs_full runs/gpu_arcs
+  mkdir -p runs/gpu_arcs/init
+  cp docs/results/gpu-2026-12-17/policy/policy.json \
+    docs/results/gpu-2026-12-17/policy/policy.npz runs/gpu_arcs/init/
+fi
+if want gpu_arcs && [ -d runs/gpu_arcs ] && [ ! -d runs/gpu_arcs/ik_hook ]; then
+  $PY scripts/hook_pseudo_poses.py runs/gpu_arcs \
+    docs/results/cpu-2026-12-25-handle-arcs/hook_mugs runs/gpu_arcs/ik_hook
+fi
 du -sh .whl .wc0 .wc1 .wc2 .wc3 .wc4 .wc5 runs/gpu runs/gpu_cut runs/gpu_split runs/gpu_split_ft \
-  runs/gpu_big 2>/dev/null || true  # some are not made
+  runs/gpu_big runs/gpu_arcs 2>/dev/null || true  # some are not made

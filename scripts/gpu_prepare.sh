@@ -30,6 +30,25 @@ copy_stages() {  # SRC DST: a run folder's stages without its train/ and eval/
     case "$(basename "$f")" in train|eval) ;; *) cp -r "$f" "$2/" ;; esac
   done
 }
+stages_run() {  # NAME SET...: the gpu preset's stages (--until ik) in
+  # runs/NAME_full with these --set options, packed to runs/NAME. CoACD results
+  # do not depend on the later collision steps: an earlier run's are reused.
+  mkdir -p "runs/$1_full/objects"
+  for src in runs/gpu_full runs/gpu_split_full; do
+    if [ -d "$src/objects/.cache" ] && [ ! -d "runs/$1_full/objects/.cache" ]; then
+      cp -a "$src/objects/.cache" "runs/$1_full/objects/"
+    fi
+  done
+  local name=$1; shift
+  .venv/bin/second-grasp pipeline --config gpu --run-dir "runs/${name}_full" \
+    --set objects.workers=2 "$@" --until ik
+  bash scripts/pack_run.sh "runs/${name}_full" "runs/$name"
+}
+best_policy_init() {  # DIR: the fourteenth session's exported policy in DIR/init
+  mkdir -p "$1/init"
+  cp docs/results/gpu-2026-12-17/policy/policy.json \
+    docs/results/gpu-2026-12-17/policy/policy.npz "$1/init/"
+}
 if [ ! -d .whl ]; then
   mkdir -p .whl .wc0 .wc1 .wc2 .wc3 .wc4 .wc5
   $PY -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
@@ -57,9 +76,7 @@ if [ ! -d .whl ]; then
   rm "$w"
 fi
 if want gpu && [ ! -d runs/gpu ]; then
-  .venv/bin/second-grasp pipeline --config gpu --run-dir runs/gpu_full \
-    --set objects.workers=2 --until ik
-  bash scripts/pack_run.sh runs/gpu_full runs/gpu
+  stages_run gpu
 fi
 # The box-split experiment (docs/gpu.md, "Next: the box split"):
 #   runs/gpu_cut    runs/gpu with the kettles' stored pieces re-cut and the
@@ -77,13 +94,7 @@ if want gpu_cut && [ ! -d runs/gpu_cut ]; then
   $PY scripts/split_proxies.py runs/gpu_cut --categories kettle
 fi
 if want gpu_split && [ ! -d runs/gpu_split ]; then
-  mkdir -p runs/gpu_split_full/objects
-  # CoACD results do not depend on the split: reuse them
-  [ -d runs/gpu_full/objects/.cache ] && [ ! -d runs/gpu_split_full/objects/.cache ] \
-    && cp -a runs/gpu_full/objects/.cache runs/gpu_split_full/objects/
-  .venv/bin/second-grasp pipeline --config gpu --run-dir runs/gpu_split_full \
-    --set objects.workers=2 --set objects.collision_split_min_gain=0.05 --until ik
-  bash scripts/pack_run.sh runs/gpu_split_full runs/gpu_split
+  stages_run gpu_split --set objects.collision_split_min_gain=0.05
 fi
 # Fine-tuning on the split objects (train.init_from): runs/gpu_split's stages
 # (no train/) and the 24.5-minute run's full checkpoint (policy, value,
@@ -100,9 +111,7 @@ fi
 # box). The train call's --set options are in docs/gpu.md.
 if want gpu_big && [ ! -d runs/gpu_big ] && [ -d runs/gpu_split ]; then
   copy_stages runs/gpu_split runs/gpu_big
-  mkdir -p runs/gpu_big/init
-  cp docs/results/gpu-2026-12-17/policy/policy.json \
-    docs/results/gpu-2026-12-17/policy/policy.npz runs/gpu_big/init/
+  best_policy_init runs/gpu_big
 fi
 # The hook pseudo poses of the mugs' handle rows (twenty-ninth session,
 # docs/results/cpu-2026-12-24-kettle-hook/): read by a run through
@@ -117,16 +126,9 @@ fi
 # differ), the same init/ as runs/gpu_big, and ik_hook/ from the hook search
 # run on these boxes.
 if want gpu_arcs && [ ! -d runs/gpu_arcs ]; then
-  mkdir -p runs/gpu_arcs_full/objects
-  [ -d runs/gpu_split_full/objects/.cache ] && [ ! -d runs/gpu_arcs_full/objects/.cache ] \
-    && cp -a runs/gpu_split_full/objects/.cache runs/gpu_arcs_full/objects/
-  .venv/bin/second-grasp pipeline --config gpu --run-dir runs/gpu_arcs_full \
-    --set objects.workers=2 --set objects.collision_split_min_gain=0.05 \
-    --set objects.collision_handle_arcs=4 --until ik
-  bash scripts/pack_run.sh runs/gpu_arcs_full runs/gpu_arcs
-  mkdir -p runs/gpu_arcs/init
-  cp docs/results/gpu-2026-12-17/policy/policy.json \
-    docs/results/gpu-2026-12-17/policy/policy.npz runs/gpu_arcs/init/
+  stages_run gpu_arcs --set objects.collision_split_min_gain=0.05 \
+    --set objects.collision_handle_arcs=4
+  best_policy_init runs/gpu_arcs
 fi
 if want gpu_arcs && [ -d runs/gpu_arcs ] && [ ! -d runs/gpu_arcs/ik_hook ]; then
   $PY scripts/hook_pseudo_poses.py runs/gpu_arcs \

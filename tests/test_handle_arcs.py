@@ -129,11 +129,12 @@ def test_box_in_frame_is_the_tightest_box_with_those_axes():
   local = (points - centre) @ rot
   np.testing.assert_allclose(local.max(0), half, atol=1e-12)
   np.testing.assert_allclose(local.min(0), -half, atol=1e-12)
-  # a left-handed frame gets one axis flipped, the box is the same
+  # a left-handed frame gets one axis flipped: the same box, a proper rotation
   flipped = rot * [1.0, 1.0, -1.0]
   c2, q2, h2 = collision.box_in_frame(points, flipped)
   np.testing.assert_allclose(c2, centre, atol=1e-12)
   np.testing.assert_allclose(h2, half, atol=1e-12)
+  assert collision._count_inside(points, c2, q2, h2 + 1e-12) == len(points)
 
 
 def test_a_box_that_holds_the_keep_out_points_is_turned_to_the_frame():
@@ -196,3 +197,49 @@ def test_only_mugs_and_kettles_have_loop_handles(category, is_loop):
     loop = collision.loop_handle_arcs(lm.to_trimesh(),
                                       face_part == list(lm.part_names).index("handle"), 4)
     assert (loop is not None) == is_loop, (category, seed)
+
+
+def test_without_handle_keeps_the_body_a_cut_piece_covered():
+  """A CoACD piece's corners lie on its cuts, not on the mesh: dropping its
+  handle-side corners must not drop the body that only it covered."""
+  mesh = trimesh.creation.box([1.0, 1.0, 1.0]).subdivide().subdivide()
+  handle = np.all(mesh.vertices[mesh.faces][:, :, 0] > 0.49, axis=1)  # the +x face
+  cut = np.array([[0.2, y, z] for y in (-0.5, 0.5) for z in (-0.5, 0.5)])  # not vertices
+  outer = np.array([[0.5, y, z] for y in (-0.5, 0.5) for z in (-0.5, 0.5)])  # handle's
+  rest = np.array([[-0.5, y, z] for y in (-0.5, 0.5) for z in (-0.5, 0.5)])
+  pieces = [np.concatenate([cut, outer]), np.concatenate([rest, cut])]
+  kept = collision.without_handle(pieces, mesh, handle)
+  assert len(kept) == 2
+  handle_verts = np.unique(mesh.faces[handle])
+  body = np.delete(np.asarray(mesh.vertices), handle_verts, axis=0)
+  covered = np.zeros(len(body), bool)
+  for piece in kept:
+    covered |= collision._inside_hull(body, piece, 1e-9)
+  assert covered.all()
+  # the handle's own vertices (x = 0.5) are gone from the pieces
+  assert all(piece[:, 0].max() < 0.5 - 1e-9 for piece in kept)
+
+
+def test_a_full_piece_budget_leaves_room_for_the_arcs(mug3):
+  """Eight precomputed pieces (CoACD's maximum) with four arcs: the other
+  pieces are merged into the four slots left."""
+  mesh, face_part, h, _ = mug3
+  verts = np.asarray(mesh.vertices)
+  body = verts[np.unique(mesh.faces[face_part != h])]
+  z = np.quantile(body[:, 2], np.linspace(0, 1, 8))
+  pieces = [body[(body[:, 2] >= lo) & (body[:, 2] <= hi)] for lo, hi in zip(z[:-1], z[1:])]
+  pieces.append(verts[np.unique(mesh.faces[face_part == h])])
+  assert len(pieces) == 8
+  cfg = _cfg(handle_arcs=4)
+  arrays, method = collision.build_collision(mesh, face_part, cfg.collision, cfg.mass,
+                                             pieces=pieces, handle_part=h)
+  assert method == "source_pieces"
+  assert int(np.sum(np.any(arrays["box_half"] > 0, axis=1))) == 8
+
+
+@pytest.mark.parametrize("bad", [1, -1, 8, 2.5])
+def test_a_bad_handle_arcs_setting_is_refused_before_any_object(tmp_path, bad):
+  with pytest.raises(ValueError, match="collision.handle_arcs"):
+    dataset.make_dataset(tmp_path, 1, 0, categories=["bottle"],
+                         config_overrides={"collision.handle_arcs": bad})
+  assert not (tmp_path / "bottle_0000").exists()

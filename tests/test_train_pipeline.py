@@ -152,23 +152,19 @@ def test_imported_meshes_train_unless_a_split_is_named(tmp_path):
               "cpu-smoke", ["objects.import_split=test_unseen"]), "objects"))
 
 
-def test_box_split_enters_the_objects_fingerprint_only_when_on(monkeypatch, tmp_path):
+@pytest.mark.parametrize("key,value,passed", [
+    ("collision_split_min_gain", 0.05,
+     {"collision.split_min_gain": 0.05, "collision.handle_arcs": 0}),
+    ("collision_handle_arcs", 4,
+     {"collision.split_min_gain": 0.0, "collision.handle_arcs": 4})])
+def test_collision_options_enter_the_objects_fingerprint_only_when_on(
+    monkeypatch, tmp_path, key, value, passed):
   off = config.load("cpu-smoke")
-  on = config.load("cpu-smoke", ["objects.collision_split_min_gain=0.05"])
-  assert "collision_split_min_gain" not in pipeline.stage_inputs("objects", off)
+  on = config.load("cpu-smoke", [f"objects.{key}={value}"])
+  assert key not in pipeline.stage_inputs("objects", off)
   assert pipeline.fingerprints(on)["objects"] != pipeline.fingerprints(off)["objects"]
   # The setting reaches the objects stage's own config.
-  assert _objects_stage_overrides(monkeypatch, tmp_path, on, "make_dataset") == {
-      "collision.split_min_gain": 0.05, "collision.handle_arcs": 0}
-
-
-def test_handle_arcs_enter_the_objects_fingerprint_only_when_on(monkeypatch, tmp_path):
-  off = config.load("cpu-smoke")
-  on = config.load("cpu-smoke", ["objects.collision_handle_arcs=4"])
-  assert "collision_handle_arcs" not in pipeline.stage_inputs("objects", off)
-  assert pipeline.fingerprints(on)["objects"] != pipeline.fingerprints(off)["objects"]
-  assert _objects_stage_overrides(monkeypatch, tmp_path, on, "make_dataset") == {
-      "collision.split_min_gain": 0.0, "collision.handle_arcs": 4}
+  assert _objects_stage_overrides(monkeypatch, tmp_path, on, "make_dataset") == passed
 
 
 def _objects_stage_overrides(monkeypatch, tmp_path, cfg, maker: str) -> dict:

@@ -352,10 +352,13 @@ def split_loose_pieces(pieces: list[np.ndarray], max_pieces: int, min_gain: floa
 
 def _plane_of_least_spread(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
   """(origin (3,), axes (2, 3)): the plane through `points` (N, 3) they spread
-  least from (their two principal directions)."""
+  least from (their two principal directions), each axis signed so that its
+  largest component is positive (an SVD's signs differ between LAPACKs, and
+  the pieces and boxes should not)."""
   origin = points.mean(0)
   _, _, vt = np.linalg.svd(points - origin, full_matrices=False)
-  return origin, vt[:2]
+  axes = vt[:2] * np.sign(vt[:2][np.arange(2), np.argmax(np.abs(vt[:2]), axis=1)])[:, None]
+  return origin, axes
 
 
 def _angular_cover(points: np.ndarray, centre: np.ndarray) -> tuple[float, float]:
@@ -451,7 +454,10 @@ def loop_handle_arcs(mesh: trimesh.Trimesh, handle_faces: np.ndarray, n_arcs: in
   normal = np.cross(axes[0], axes[1])
   frame = np.stack([out, normal, np.cross(out, normal)], axis=1)
   lo, hi = flat.min(0), flat.max(0)
-  u, v = np.meshgrid(np.arange(lo[0], hi[0], res), np.arange(lo[1], hi[1], res))
+  # centred on the rectangle, so the sample does not depend on its corner
+  u, v = [np.arange(-((h - l) / 2 // res), (h - l) / 2 // res + 1) * res + (l + h) / 2
+          for l, h in zip(lo, hi)]
+  u, v = np.meshgrid(u, v)
   grid = np.stack([u.ravel(), v.ravel()], axis=1)
   wrapped = np.array([_angular_cover(flat, g)[0] >= min_cover for g in grid], bool)
   points = origin + grid[wrapped] @ axes
@@ -477,22 +483,41 @@ def _count_inside(points: np.ndarray, center: np.ndarray, quat: np.ndarray,
   return int(np.sum(np.all(np.abs((points - center) @ rot) <= half, axis=1)))
 
 
+def _inside_hull(points: np.ndarray, hull_points: np.ndarray, tol: float) -> np.ndarray:
+  """`(N,)` bool: the point is within `tol` (m) of the hull of `hull_points`."""
+  try:
+    eq = ConvexHull(hull_points).equations  # (K, 4): n.x + d <= 0 inside
+  except (QhullError, ValueError):
+    return np.zeros(len(points), bool)
+  return np.all(points @ eq[:, :3].T + eq[:, 3] <= tol, axis=1)
+
+
 def without_handle(pieces: list[np.ndarray], mesh: trimesh.Trimesh,
-                   handle_faces: np.ndarray, min_points: int = 4) -> list[np.ndarray]:
+                   handle_faces: np.ndarray, min_points: int = 4,
+                   tol: float = 0.001) -> list[np.ndarray]:
   """The pieces with their handle points left out (the hull of the rest).
 
-  A point is the handle's when its nearest mesh vertex is a handle vertex. A
-  piece with fewer than `min_points` other points is dropped: it was the
-  handle's. CoACD pieces that join a handle's root to the body wall keep the
-  wall, so the body stays closed where the handle meets it."""
+  A point is the handle's when its nearest mesh vertex is a handle vertex.
+  A CoACD piece's points are its hull's corners, many of them on its cuts,
+  not on the mesh. So a piece that joins a handle's root to the body wall
+  would lose the wall with its handle-side corners: the body's own mesh
+  vertices inside the piece (within `tol`) are added back. A piece with fewer
+  than `min_points` points left is dropped: it was the handle's."""
   from scipy.spatial import cKDTree
-  is_handle = np.zeros(len(mesh.vertices), bool)
+  verts = np.asarray(mesh.vertices, np.float64)
+  is_handle = np.zeros(len(verts), bool)
   is_handle[np.unique(np.asarray(mesh.faces)[np.asarray(handle_faces, bool)])] = True
-  tree = cKDTree(np.asarray(mesh.vertices))
+  tree = cKDTree(verts)
+  body_verts = verts[~is_handle]
   kept = []
   for p in pieces:
-    body = p[~is_handle[tree.query(p)[1]]]
-    if len(body) >= min_points and _hull_volume(body) > 0:
+    p = np.asarray(p, np.float64)
+    own = p[~is_handle[tree.query(p)[1]]]
+    if len(own) == len(p):
+      kept.append(hull_vertices(p))
+      continue
+    body = np.concatenate([own, body_verts[_inside_hull(body_verts, p, tol)]])
+    if len(body) >= min_points:
       kept.append(hull_vertices(body))
   return kept
 
@@ -522,14 +547,35 @@ def pack_pieces(pieces: list[np.ndarray], max_pieces: int, max_verts: int,
     piece_verts[i, :len(verts)] = verts
     piece_nverts[i] = len(verts)
     c, q, h = oriented_box(verts)
-    if keep_out is not None and len(keep_out) and _count_inside(keep_out, c, q, h):
-      c2, q2, h2 = box_in_frame(verts, frame)
-      if _count_inside(keep_out, c2, q2, h2) < _count_inside(keep_out, c, q, h):
-        c, q, h = c2, q2, h2
     # A flat piece still gets a proper box (a zero half-size reads as padding).
-    box_center[i], box_quat[i], box_half[i] = c, q, np.maximum(h, min_box_half)
+    h = np.maximum(h, min_box_half)
+    if keep_out is not None and len(keep_out):
+      held = _count_inside(keep_out, c, q, h)
+      if held:
+        c2, q2, h2 = box_in_frame(verts, frame)
+        h2 = np.maximum(h2, min_box_half)
+        if _count_inside(keep_out, c2, q2, h2) < held:
+          c, q, h = c2, q2, h2
+    box_center[i], box_quat[i], box_half[i] = c, q, h
   return dict(piece_verts=piece_verts, piece_nverts=piece_nverts, box_center=box_center,
               box_quat=box_quat, box_half=box_half)
+
+
+def _pack_with_loop_handle(mesh: trimesh.Trimesh, handle_faces: np.ndarray,
+                           pieces: list[np.ndarray], n_arcs: int, cfg: ConfigDict
+                           ) -> dict[str, np.ndarray] | None:
+  """The packed pieces and boxes with the handle cut into `n_arcs` (see
+  `build_collision`), or None when the handle is no loop."""
+  loop = loop_handle_arcs(mesh, handle_faces, n_arcs)
+  if loop is None:
+    return None
+  body_verts = np.asarray(mesh.vertices)[
+      np.setdiff1d(np.arange(len(mesh.vertices)), np.unique(mesh.faces[handle_faces]))]
+  rest = without_handle(pieces, mesh, handle_faces) or [body_verts]
+  budget = cfg.max_pieces - n_arcs
+  rest = split_loose_pieces(_merge_extra(rest, budget), budget, cfg.split_min_gain)
+  return pack_pieces(rest + loop["pieces"], cfg.max_pieces, cfg.max_piece_verts,
+                     cfg.min_box_half, keep_out=loop["opening"], frame=loop["frame"])
 
 
 def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: ConfigDict,
@@ -559,21 +605,18 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
     method = "source_pieces"
   else:
     pieces, method = convex_pieces(mesh, face_part, cfg, cache_dir, name)
-  loop = None
+  arrays = None
   n_arcs = int(cfg.get("handle_arcs", 0))
   if n_arcs > 0 and face_part is not None and handle_part is not None:
-    handle_faces = np.asarray(face_part) == handle_part
-    if n_arcs >= cfg.max_pieces:
-      raise ValueError(f"collision.handle_arcs={n_arcs} leaves no piece of the "
-                       f"max_pieces={cfg.max_pieces} for the rest of the object")
-    loop = loop_handle_arcs(mesh, handle_faces, n_arcs)
-  if loop is not None:
-    rest = without_handle(pieces, mesh, handle_faces) or [np.asarray(mesh.vertices)]
-    budget = cfg.max_pieces - n_arcs
-    rest = split_loose_pieces(_merge_extra(rest, budget), budget, cfg.split_min_gain)
-    arrays = pack_pieces(rest + loop["pieces"], cfg.max_pieces, cfg.max_piece_verts,
-                         cfg.min_box_half, keep_out=loop["opening"], frame=loop["frame"])
-  else:
+    if not 2 <= n_arcs < cfg.max_pieces:
+      raise ValueError(f"collision.handle_arcs={n_arcs}: must be in [2, max_pieces - 1 "
+                       f"= {cfg.max_pieces - 1}]")
+    try:
+      arrays = _pack_with_loop_handle(mesh, np.asarray(face_part) == handle_part,
+                                      pieces, n_arcs, cfg)
+    except Exception as e:  # the default proxies are still a valid object
+      warn(f"{name}: handle arcs failed ({e}); keeping the default proxies")
+  if arrays is None:
     pieces = _merge_extra(pieces, cfg.max_pieces)
     pieces = split_loose_pieces(pieces, cfg.max_pieces, cfg.split_min_gain)
     arrays = pack_pieces(pieces, cfg.max_pieces, cfg.max_piece_verts, cfg.min_box_half)

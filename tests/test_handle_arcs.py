@@ -243,3 +243,18 @@ def test_a_bad_handle_arcs_setting_is_refused_before_any_object(tmp_path, bad):
     dataset.make_dataset(tmp_path, 1, 0, categories=["bottle"],
                          config_overrides={"collision.handle_arcs": bad})
   assert not (tmp_path / "bottle_0000").exists()
+
+
+def test_the_proxies_do_not_follow_the_svds_signs(mug3, monkeypatch):
+  """Another LAPACK may return the plane's axes with other signs."""
+  mesh, face_part, h, built = mug3
+  svd = np.linalg.svd
+  def first_axis_flipped(*a, **k):  # a reflection of the plane: the arcs' order turns
+    u, s, vt = svd(*a, **k)
+    return u, s, vt * np.array([-1.0] + [1.0] * (len(vt) - 1))[:, None]
+  monkeypatch.setattr(np.linalg, "svd", first_axis_flipped)
+  cfg = _cfg(method="parts", handle_arcs=4)
+  flipped, _ = collision.build_collision(mesh, face_part, cfg.collision, cfg.mass,
+                                         handle_part=h)
+  for key in built[4]:
+    np.testing.assert_array_equal(flipped[key], built[4][key], err_msg=key)

@@ -3,7 +3,9 @@
   cavity: the share of a mug's inside (sample points in the hull of its
     non-handle part but outside the mesh: the cup's hollow) that the boxes fill;
   cover: how far the non-handle mesh vertices lie outside every box (m), the
-    body the proxies would lose.
+    body the proxies would lose;
+  tilt: the angle between the loop's outward direction (the frame turned
+    boxes are aligned with) and the horizontal.
 
 Usage (from the repository root):
   .venv/bin/python docs/results/cpu-2026-12-25-handle-arcs/proxy_checks.py OBJECTS_DIR
@@ -50,7 +52,7 @@ def main():
   cfg = apply_overrides(dataset.default_config(), {"collision.split_min_gain": 0.05,
                                                    "collision.handle_arcs": a.arcs or 0})
   rng = np.random.default_rng(0)
-  fills, worst = [], {}
+  fills, worst, tilts = [], {}, []
   for rec in objects.load_manifest(a.objects_dir).objects:
     if rec.category not in ("mug", "kettle"):
       continue
@@ -66,6 +68,9 @@ def main():
         (a.save_dir / rec.id).mkdir(parents=True, exist_ok=True)
         np.savez(a.save_dir / rec.id / "collision.npz", **arrays)
     body = np.asarray(mesh.vertices)[np.unique(mesh.faces[face_part != h])]
+    loop = collision.loop_handle_arcs(mesh, face_part == h, a.arcs or 4)
+    if loop is not None:
+      tilts.append(np.degrees(np.arcsin(abs(loop["frame"][2, 0]))))
     worst[rec.id] = float(outside_distance(body, arrays).max())
     if rec.category == "mug":
       eq = ConvexHull(body).equations
@@ -79,7 +84,8 @@ def main():
         f"mug cavity filled by the boxes: median {100 * np.median(fills):.0f} % "
         f"({100 * min(fills):.0f}-{100 * max(fills):.0f} %, {len(fills)} mugs); "
         f"body vertices outside every box: at most {1000 * worst[far]:.1f} mm ({far}), "
-        f"{len(worst)} objects")
+        f"{len(worst)} objects; the outward direction's tilt: at most "
+        f"{max(tilts):.1f} degrees, median {np.median(tilts):.1f}, {len(tilts)} loops")
 
 
 if __name__ == "__main__":

@@ -258,3 +258,10 @@ def test_the_proxies_do_not_follow_the_svds_signs(mug3, monkeypatch):
                                          handle_part=h)
   for key in built[4]:
     np.testing.assert_array_equal(flipped[key], built[4][key], err_msg=key)
+
+
+def test_the_pipeline_refuses_a_bad_handle_arcs_by_its_own_key():
+  from second_grasp_jax.train import config
+  assert config.load("cpu-smoke", ["objects.collision_handle_arcs=4"])
+  with pytest.raises(ValueError, match="objects.collision_handle_arcs"):
+    config.load("cpu-smoke", ["objects.collision_handle_arcs=1"])

@@ -15,6 +15,12 @@ its box axes, that most reduces the two halves' box volume, as long as a cut
 saves at least `split_min_gain` of the object's total box volume. Flat pieces
 get a box half-size of at least `min_box_half`.
 
+A loop handle (a mug's, a kettle's) boxed this way closes its loop to a
+finger. With `handle_arcs` N (off by default), a procedural object's handle
+that is a loop is cut into N pieces along its curve instead, and boxes are
+kept out of the loop's opening (`loop_handle_arcs`, `without_handle`,
+`pack_pieces`); anything that goes wrong there keeps the default proxies.
+
 `collision.npz` (P = config `max_pieces`, V = `max_piece_verts`, padded):
   piece_verts (P, V, 3) float32, piece_nverts (P,) int32 (0 = padding),
   box_center (P, 3), box_quat (P, 4) (w, x, y, z), box_half (P, 3),
@@ -594,9 +600,10 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
     pieces: precomputed convex pieces (`(Vi, 3)` each, object frame), e.g. the
       CoACD pieces shipped with DexGraspNet; None: decompose per `cfg.method`.
     handle_part: the index in `face_part` of the object's `handle` part, if
-      it has one. With `cfg.handle_arcs` > 0 and a loop handle, the handle is
+      it has one. With `cfg.handle_arcs` on and a loop handle, the handle is
       `loop_handle_arcs`' pieces and the rest of the budget goes to the other
-      pieces without their handle points (`without_handle`).
+      pieces without their handle points (`without_handle`); a failure there
+      warns and keeps the default proxies.
 
   Returns:
     (arrays, method): the arrays and the decomposition method that was used.

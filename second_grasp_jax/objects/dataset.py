@@ -57,10 +57,10 @@ def default_config() -> ConfigDict:
           # the object's total box volume (collision.split_loose_pieces); 0: off.
           # Off keeps the datasets made before it byte for byte.
           split_min_gain=0.0,
-          # > 0: a loop handle (a mug's, a kettle's) is cut into this many
-          # pieces along its curve (collision.loop_handle_arcs), so its boxes
-          # leave the loop open to a finger; 0: off (datasets made before it
-          # stay valid byte for byte).
+          # 2 to max_pieces - 1: a loop handle (a mug's, a kettle's) is cut
+          # into this many pieces along its curve (collision.loop_handle_arcs),
+          # so its boxes leave the loop open to a finger; 0: off (datasets made
+          # before it stay valid byte for byte).
           handle_arcs=0,
           cache_dir="",  # CoACD cache; "" = <out>/.cache/coacd (share one across runs)
       ),
@@ -96,7 +96,8 @@ def _cfg(overrides) -> ConfigDict:
 
 def _collision_key(cfg: ConfigDict) -> dict:
   """The collision settings that change the output (not where the cache lives;
-  the box split only when on, so records made before it stay valid)."""
+  the box split and the handle arcs only when on, so records made before them
+  stay valid)."""
   return {k: v for k, v in cfg.collision.to_dict().items()
           if k != "cache_dir" and not (k in ("split_min_gain", "handle_arcs") and not v)}
 

@@ -70,8 +70,9 @@ def _base() -> dict[str, Any]:
           # one plane saves this share of the object's box volume (0: off).
           "collision_split_min_gain": 0.0,
           # The objects stage's collision.handle_arcs: cut each loop handle (a
-          # mug's, a kettle's) into this many pieces (2-7) along its curve so
-          # its boxes leave the loop open to a finger (0: off).
+          # mug's, a kettle's) into this many pieces (2 to its max_pieces - 1,
+          # so 2-7) along its curve so its boxes leave the loop open to a
+          # finger (0: off).
           "collision_handle_arcs": 0,
       },
       "render": _stage_default("render"),
@@ -311,10 +312,11 @@ def validate(cfg: cfglib.ConfigDict) -> None:
         f"{p.num_minibatches}) must be a multiple of ppo.num_envs ({p.num_envs})")
   if cfg.train.num_checkpoints < 1:
     raise ValueError("train.num_checkpoints must be >= 1")
-  arcs = cfg.objects.collision_handle_arcs
-  if arcs != 0 and not (isinstance(arcs, int) and 2 <= arcs <= 7):
-    # 7: the objects stage's 8 pieces per object, less one for the rest
-    raise ValueError(f"objects.collision_handle_arcs {arcs!r}: use 0 (off) or 2-7")
+  # the objects stage checks it too, but only once it runs, by its own key
+  from second_grasp_jax.objects import collision, dataset
+  collision.check_handle_arcs(cfg.objects.collision_handle_arcs,
+                              dataset.default_config().collision.max_pieces,
+                              key="objects.collision_handle_arcs")
   if cfg.network.activation not in ("swish", "elu", "relu", "tanh"):
     raise ValueError(f"network.activation {cfg.network.activation!r} unknown")
   if cfg.guidance.contact_points not in ("valid", "valid_semantic", "valid_raw"):

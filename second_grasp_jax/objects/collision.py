@@ -567,6 +567,14 @@ def pack_pieces(pieces: list[np.ndarray], max_pieces: int, max_verts: int,
               box_quat=box_quat, box_half=box_half)
 
 
+def check_handle_arcs(n_arcs, max_pieces: int, key: str = "collision.handle_arcs") -> None:
+  """Raises ValueError naming `key` unless `n_arcs` is 0 (off) or an integer
+  in [2, max_pieces - 1] (the handle's pieces and at least one for the rest)."""
+  if n_arcs != 0 and not (isinstance(n_arcs, int) and 2 <= n_arcs <= max_pieces - 1):
+    raise ValueError(f"{key}={n_arcs!r}: must be 0 (off) or an integer in "
+                     f"[2, max_pieces - 1 = {max_pieces - 1}]")
+
+
 def _pack_with_loop_handle(mesh: trimesh.Trimesh, handle_faces: np.ndarray,
                            pieces: list[np.ndarray], n_arcs: int, cfg: ConfigDict
                            ) -> dict[str, np.ndarray] | None:
@@ -613,11 +621,9 @@ def build_collision(mesh: trimesh.Trimesh, face_part: np.ndarray | None, cfg: Co
   else:
     pieces, method = convex_pieces(mesh, face_part, cfg, cache_dir, name)
   arrays = None
-  n_arcs = int(cfg.get("handle_arcs", 0))
+  n_arcs = cfg.get("handle_arcs", 0)
+  check_handle_arcs(n_arcs, cfg.max_pieces)
   if n_arcs > 0 and face_part is not None and handle_part is not None:
-    if not 2 <= n_arcs < cfg.max_pieces:
-      raise ValueError(f"collision.handle_arcs={n_arcs}: must be in [2, max_pieces - 1 "
-                       f"= {cfg.max_pieces - 1}]")
     try:
       arrays = _pack_with_loop_handle(mesh, np.asarray(face_part) == handle_part,
                                       pieces, n_arcs, cfg)

@@ -86,11 +86,8 @@ def default_config() -> ConfigDict:
 def _cfg(overrides) -> ConfigDict:
   """The objects config with `overrides`; raises ValueError naming a bad key."""
   cfg = apply_overrides(default_config(), overrides)
-  n, p = cfg.collision.handle_arcs, cfg.collision.max_pieces
   # checked once here: per object it would drop every object with a handle
-  if n != 0 and not (isinstance(n, int) and 2 <= n <= p - 1):
-    raise ValueError(f"collision.handle_arcs={n!r}: must be 0 (off) or an integer in "
-                     f"[2, max_pieces - 1 = {p - 1}]")
+  coll.check_handle_arcs(cfg.collision.handle_arcs, cfg.collision.max_pieces)
   return cfg
 
 

@@ -6,6 +6,7 @@ set -uo pipefail
 OUT=${OUT:-gpu_out}; mkdir -p "$OUT"; OUT=$(cd "$OUT" && pwd)  # absolute: jobs cd
 job=${1:?job}; shift || true
 log() { echo "[$(date +%T)] $*"; }
+newest_checkpoint() { ls "$1"/train/checkpoints/step_*.json 2>/dev/null | tail -1; }
 case "$job" in
   env)   # env "IMPL [IMPL]" WORLDS... : control steps/s of the full env, e.g.
          # env "warp jax" 1024 4096 16384 (both impls into one env.json)
@@ -43,9 +44,26 @@ case "$job" in
         case "$(basename "$f")" in train|eval) ;; *) cp -r "$f" "$run/" ;; esac
       done
     fi
-    log "train in $run"; timeout "${TRAIN_S:-480}" python3 -m second_grasp_jax.cli pipeline --config gpu \
-      --run-dir "$run" "$@" 2>&1 | tr '\r' '\n' \
-      | grep -v '^Module\|solver iterations\|warn_overflow' | tail -60
+    # MuJoCo Warp can run out of device memory after some 140 M steps on one
+    # H100 (the thirty-third session: `Failed to allocate` in an FFI callback;
+    # mujoco_warp#1385 is a per-step allocation of that kind). The memory goes
+    # back with the process, so a run that made a new checkpoint before it
+    # failed that way is resumed from it, within TRAIN_S, up to 3 times.
+    deadline=$(( $(date +%s) + ${TRAIN_S:-480} )); retry=()
+    for attempt in 1 2 3 4; do
+      before=$(newest_checkpoint "$run")
+      left=$(( deadline - $(date +%s) ))
+      log "train in $run (attempt $attempt, ${left} s left)"
+      timeout "$left" python3 -m second_grasp_jax.cli pipeline --config gpu \
+        --run-dir "$run" "$@" "${retry[@]}" > /tmp/train_attempt.log 2>&1; rc=$?
+      tr '\r' '\n' < /tmp/train_attempt.log \
+        | grep -v '^Module\|solver iterations\|warn_overflow\|linesearch iterations' | tail -60
+      [ "$rc" -ne 0 ] && [ "$rc" -ne 124 ] && [ "$(newest_checkpoint "$run")" != "$before" ] \
+        && grep -q 'Failed to allocate\|out of memory' /tmp/train_attempt.log \
+        && [ $(( deadline - $(date +%s) )) -gt 90 ] || break
+      log "out of device memory after $(newest_checkpoint "$run"); resuming from it"
+      retry=(--resume)
+    done
     cp "$run"/train/metrics.jsonl "$run"/train/curves.png "$run"/eval/eval.json \
       "$run"/eval/eval.md "$OUT/" 2>/dev/null || true
     # The newest checkpoint, the exported policy and the logs come back as one

@@ -5,6 +5,8 @@
 #   .wc4              coacd, pyopengl, embreex, mink (+ daqp, qpsolvers): carried
 #                     in a chunk call only when a job needs them (videos,
 #                     an objects stage)
+#   .wc6              mujoco-mjx: a chunk call of its own before `setup`, which
+#                     installs it with .whl (the tree and .whl passed 64 MiB)
 #   runs/gpu          the gpu preset's objects, contact maps and pseudo poses,
 #                     trimmed for the transfer (scripts/pack_run.sh)
 #   runs/gpu_cut, runs/gpu_split   the box-split experiment (below)
@@ -50,7 +52,7 @@ best_policy_init() {  # DIR: the fourteenth session's exported policy in DIR/ini
     docs/results/gpu-2026-12-17/policy/policy.npz "$1/init/"
 }
 if [ ! -d .whl ]; then
-  mkdir -p .whl .wc0 .wc1 .wc2 .wc3 .wc4 .wc5
+  mkdir -p .whl .wc0 .wc1 .wc2 .wc3 .wc4 .wc5 .wc6
   $PY -m pip download -q --no-deps --only-binary=:all: --python-version 3.12 \
     --implementation cp --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 \
     --platform manylinux2014_x86_64 -d .whl \
@@ -66,6 +68,9 @@ if [ ! -d .whl ]; then
   # the IK peer (gpu_jobs.sh ik); not in .wc1: with the tree at 13.7 MB (the
   # fifteenth session) .wc1 plus them passed the 64 MiB a call carries
   mv .whl/mink-* .whl/daqp-* .whl/qpsolvers-* .wc4/
+  # 7 MiB: with the tree at 24.6 MiB (the thirty-third session) the .whl call
+  # came to 64.6 MiB; gpu_session.sh setup installs it with .whl in one pip run
+  mv .whl/mujoco_mjx-* .wc6/
   w=$(ls .whl/warp_lang-*.whl)
   ( cd .whl && md5sum "$(basename "$w")" > ../.wc5/warp.md5 )
   # equal quarters (35.6 MiB): thirds (47.5 MiB) left 0.5 MiB beside the

@@ -1,0 +1,76 @@
+"""`scripts/gpu_jobs.sh train` resumes a run that ran out of device memory.
+
+The pipeline is replaced by a fake `python3` on PATH that plays a scripted
+sequence of attempts (exit code, message, whether it writes a checkpoint), so
+the retry rule is checked without a GPU or JAX.
+"""
+
+import os
+import pathlib
+import shutil
+import subprocess
+
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+
+FAKE_PYTHON = """#!/usr/bin/env bash
+# attempt N plays line N of $PLAN: "RC CHECKPOINT MESSAGE..."
+echo "$*" >> "$CALLS"
+n=$(wc -l < "$CALLS")
+read -r rc ckpt msg < <(sed -n "${n}p" "$PLAN")
+if [ "$ckpt" = 1 ]; then touch "$RUN/train/checkpoints/step_$(printf %012d "$n").json"; fi
+echo "$msg"
+exit "$rc"
+"""
+
+
+def _run_train(tmp_path, plan: list[str]) -> list[str]:
+  """Runs the train job with the fake pipeline; returns the argument lines of
+  each attempt."""
+  if shutil.which("bash") is None:
+    pytest.skip("needs bash")
+  (tmp_path / "scripts").mkdir()
+  shutil.copy(REPO / "scripts" / "gpu_jobs.sh", tmp_path / "scripts")
+  bin_dir = tmp_path / "bin"
+  bin_dir.mkdir()
+  fake = bin_dir / "python3"
+  fake.write_text(FAKE_PYTHON)
+  fake.chmod(0o755)
+  run = tmp_path / "runs" / "x"
+  (run / "train" / "checkpoints").mkdir(parents=True)
+  (tmp_path / "plan").write_text("\n".join(plan) + "\n")
+  env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}", RUN=str(run),
+             TRAIN_S="300", PLAN=str(tmp_path / "plan"),
+             CALLS=str(tmp_path / "calls"), OUT=str(tmp_path / "out"))
+  subprocess.run(["bash", "scripts/gpu_jobs.sh", "train", "--until", "train"],
+                 cwd=tmp_path, env=env, check=False, capture_output=True, text=True,
+                 timeout=60)
+  return (tmp_path / "calls").read_text().splitlines()
+
+
+def test_out_of_memory_after_a_checkpoint_resumes(tmp_path):
+  calls = _run_train(tmp_path, [
+      "1 1 RuntimeError: Failed to allocate 631242752 bytes on device 'cuda:0'",
+      "0 1 done"])
+  assert len(calls) == 2
+  assert "--resume" not in calls[0].split()
+  assert calls[1].split()[-1] == "--resume"
+
+
+def test_out_of_memory_without_progress_stops(tmp_path):
+  calls = _run_train(tmp_path, [
+      "1 1 Failed to allocate",
+      "1 0 Failed to allocate",  # no new checkpoint: a retry would loop
+      "0 1 never reached"])
+  assert len(calls) == 2
+
+
+def test_other_failures_are_not_retried(tmp_path):
+  calls = _run_train(tmp_path, ["1 1 ValueError: bad config", "0 1 never reached"])
+  assert len(calls) == 1
+
+
+def test_retries_are_bounded(tmp_path):
+  calls = _run_train(tmp_path, ["1 1 Failed to allocate"] * 6)
+  assert len(calls) == 4

@@ -49,6 +49,13 @@ case "$job" in
     # mujoco_warp#1385 is a per-step allocation of that kind). The memory goes
     # back with the process, so a run that made a new checkpoint before it
     # failed that way is resumed from it, within TRAIN_S, up to 3 times.
+    # GPU memory every 5 s through the whole job, to see what grows before
+    # such a failure ($OUT/gpu_mem.csv; nothing on a machine without nvidia-smi)
+    memlog=
+    if command -v nvidia-smi >/dev/null 2>&1; then
+      nvidia-smi --query-gpu=timestamp,index,memory.used,memory.total --format=csv -l 5 \
+        > "$OUT/gpu_mem.csv" 2>&1 & memlog=$!
+    fi
     deadline=$(( $(date +%s) + ${TRAIN_S:-480} )); retry=()
     for attempt in 1 2 3 4; do
       before=$(newest_checkpoint "$run")
@@ -64,6 +71,7 @@ case "$job" in
       log "out of device memory after $(newest_checkpoint "$run"); resuming from it"
       retry=(--resume)
     done
+    [ -n "$memlog" ] && kill "$memlog" 2>/dev/null
     cp "$run"/train/metrics.jsonl "$run"/train/curves.png "$run"/eval/eval.json \
       "$run"/eval/eval.md "$OUT/" 2>/dev/null || true
     # The newest checkpoint, the exported policy and the logs come back as one

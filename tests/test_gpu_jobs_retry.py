@@ -25,9 +25,15 @@ exit "$rc"
 """
 
 
-def _run_train(tmp_path, plan: list[str]) -> list[str]:
-  """Runs the train job with the fake pipeline; returns the argument lines of
-  each attempt."""
+FAKE_NVIDIA_SMI = """#!/usr/bin/env bash
+echo "timestamp, index, memory.used [MiB], memory.total [MiB]"
+while :; do echo "now, 0, 100 MiB, 80000 MiB"; sleep 0.2; done
+"""
+
+
+def _run_train(tmp_path, plan: list[str], nvidia_smi: bool = False) -> list[str]:
+  """Runs the train job with the fake pipeline (and a fake `nvidia-smi` when
+  asked); returns the argument lines of each attempt."""
   if shutil.which("bash") is None:
     pytest.skip("needs bash")
   (tmp_path / "scripts").mkdir()
@@ -37,6 +43,10 @@ def _run_train(tmp_path, plan: list[str]) -> list[str]:
   fake = bin_dir / "python3"
   fake.write_text(FAKE_PYTHON)
   fake.chmod(0o755)
+  if nvidia_smi:
+    smi = bin_dir / "nvidia-smi"
+    smi.write_text(FAKE_NVIDIA_SMI)
+    smi.chmod(0o755)
   run = tmp_path / "runs" / "x"
   (run / "train" / "checkpoints").mkdir(parents=True)
   (tmp_path / "plan").write_text("\n".join(plan) + "\n")
@@ -74,3 +84,14 @@ def test_other_failures_are_not_retried(tmp_path):
 def test_retries_are_bounded(tmp_path):
   calls = _run_train(tmp_path, ["1 1 Failed to allocate"] * 6)
   assert len(calls) == 4
+
+
+def test_gpu_memory_is_logged_and_the_logger_stopped(tmp_path):
+  calls = _run_train(tmp_path, ["0 1 done"], nvidia_smi=True)
+  assert len(calls) == 1
+  log = (tmp_path / "out" / "gpu_mem.csv").read_text().splitlines()
+  assert log and log[0].startswith("timestamp")
+  if shutil.which("pgrep"):
+    ps = subprocess.run(["pgrep", "-f", str(tmp_path / "bin" / "nvidia-smi")],
+                        capture_output=True, text=True, check=False)
+    assert ps.stdout.strip() == ""  # killed when the job ended

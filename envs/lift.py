@@ -86,7 +86,14 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # objects reaches 89 contacts / 535 rows in MuJoCo C on the 907 rows of
       # the gpu preset's 300 objects (envs/budget.py; `second-grasp env-check
       # --budget`); 48 / 192 overflowed on the GPU.
-      warp=dict(max_worlds=16384, contacts_per_world=112, njmax=640),
+      # graph_mode: how Warp's CUDA graphs are captured (warp.JaxCallableGraphMode
+      # by name: "none", "jax", "warp", "warp_staged", "warp_staged_ex"; ""
+      # keeps MJX's default, "warp" on a GPU). "warp" captures a new graph,
+      # allocations included, whenever JAX passes new buffer addresses
+      # (NVIDIA/warp#989, #1157); the staged modes copy through fixed buffers.
+      # A run ran out of Warp memory at 142 M steps on one H100 (docs/gpu.md,
+      # the thirty-third session).
+      warp=dict(max_worlds=16384, contacts_per_world=112, njmax=640, graph_mode=""),
       ctrl_dt=1.0 / 60.0,         # 60 Hz control, as the peers
       sim_dt=1.0 / 120.0,         # 2 substeps per control step, as the peers
       episode_length=200,
@@ -193,6 +200,18 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
   ))
 
 
+WARP_GRAPH_MODES = ("", "none", "jax", "warp", "warp_staged", "warp_staged_ex")
+
+
+def warp_graph_mode(name: str):
+  """`warp.JaxCallableGraphMode` of an `env.warp.graph_mode` name; None for ""
+  (MJX picks: "warp" on a GPU, "jax" on the CPU)."""
+  if not name:
+    return None
+  import warp  # pylint: disable=g-import-not-at-top  (only with impl="warp")
+  return warp.JaxCallableGraphMode[name.upper()]
+
+
 def validate_config(cfg: config_lib.ConfigDict) -> None:
   """Raises ValueError naming the first bad key."""
   def bad(key, why):
@@ -214,6 +233,8 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
   for key in ("warp.max_worlds", "warp.contacts_per_world", "warp.njmax"):
     if not cfg_get(key) >= 1:
       bad(key, "must be >= 1")
+  if cfg.warp.graph_mode not in WARP_GRAPH_MODES:
+    bad("warp.graph_mode", f"not one of {WARP_GRAPH_MODES} ('' = MJX's default)")
   if not cfg.wrist_z_max > 0.9:
     bad("wrist_z_max", "must be above the lift goal (> 0.9 m)")
   for key in ("ctrl_dt", "sim_dt"):
@@ -339,8 +360,13 @@ class LiftEnv:
             "install -e '.[warp]' (warp-lang==1.19.0; fast on a GPU, also runs "
             f"on the CPU), or use impl='jax' ({type(e).__name__}: {e})") from e
     # impl="c": C steps the physics; MJX's jax impl computes the rest.
-    self._mjx_model = mjx.put_model(
-        self._mj_model, impl="jax" if config.impl == "c" else config.impl)
+    if config.impl == "warp":
+      self._mjx_model = mjx.put_model(
+          self._mj_model, impl="warp",
+          graph_mode=warp_graph_mode(config.warp.graph_mode))
+    else:
+      self._mjx_model = mjx.put_model(
+          self._mj_model, impl="jax" if config.impl == "c" else config.impl)
     self._n_substeps = int(round(config.ctrl_dt / config.sim_dt))
     self._c_substeps = (physics_c.CSubsteps(self.mj_model_for_row, self._n_substeps)
                         if config.impl == "c" else None)

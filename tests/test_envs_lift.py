@@ -287,6 +287,8 @@ def test_bad_config_names_the_key():
     envs.load("ShadowLift", config_overrides={"impl": "cuda"})
   with pytest.raises(ValueError, match="ctrl_dt"):
     envs.load("ShadowLift", config_overrides={"sim_dt": 0.007})
+  with pytest.raises(ValueError, match="warp.graph_mode"):
+    envs.load("ShadowLift", config_overrides={"warp.graph_mode": "fast"})
   with pytest.raises(ValueError, match="Nope"):
     envs.load("NopeLift")
 

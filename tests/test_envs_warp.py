@@ -59,3 +59,15 @@ def test_warp_pushes_the_object_like_c():
   # 0.16 when written (37 contacts, 1 cm deep; at 4 mm deep 1e-6), the jax
   # impl 0.14: contact placement differs a little between the engines.
   assert ref.object_push_error(env_w, qvel_w, qvel_c, ref.free_step(env_c, state_c)) < 0.3
+
+
+@pytest.mark.parametrize("name,mode", [("", "JAX"), ("warp_staged", "WARP_STAGED"),
+                                       ("none", "NONE")])
+def test_graph_mode_reaches_the_model(name, mode):
+  """`warp.graph_mode` picks Warp's CUDA-graph capture; "" keeps MJX's own
+  choice, which is "jax" on the CPU (this machine) and "warp" on a GPU."""
+  import warp  # pylint: disable=g-import-not-at-top
+  env = envs.load("ShadowLift", config_overrides={
+      "impl": "warp", "data.synthetic_objects": 2, "warp.max_worlds": 2,
+      "warp.graph_mode": name})
+  assert env.mjx_model.opt._impl.graph_mode == warp.JaxCallableGraphMode[mode]

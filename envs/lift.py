@@ -203,11 +203,22 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
 WARP_GRAPH_MODES = ("", "none", "jax", "warp", "warp_staged", "warp_staged_ex")
 
 
-def warp_graph_mode(name: str):
+WARP_GPU_ONLY_GRAPH_MODES = ("warp", "warp_staged", "warp_staged_ex")
+
+
+def warp_graph_mode(name: str, backend: str):
   """`warp.JaxCallableGraphMode` of an `env.warp.graph_mode` name; None for ""
-  (MJX picks: "warp" on a GPU, "jax" on the CPU)."""
+  (MJX picks: "warp" on a GPU, "jax" on the CPU).
+
+  Raises:
+    ValueError: for a mode Warp captures itself on the CPU backend, where its
+      FFI calls refuse it at the first step.
+  """
   if not name:
     return None
+  if backend == "cpu" and name in WARP_GPU_ONLY_GRAPH_MODES:
+    raise ValueError(f"env config warp.graph_mode={name!r}: Warp captures "
+                     "CUDA graphs only on a GPU; on the CPU use '', 'jax' or 'none'")
   import warp  # pylint: disable=g-import-not-at-top  (only with impl="warp")
   return warp.JaxCallableGraphMode[name.upper()]
 
@@ -363,7 +374,7 @@ class LiftEnv:
     if config.impl == "warp":
       self._mjx_model = mjx.put_model(
           self._mj_model, impl="warp",
-          graph_mode=warp_graph_mode(config.warp.graph_mode))
+          graph_mode=warp_graph_mode(config.warp.graph_mode, jax.default_backend()))
     else:
       self._mjx_model = mjx.put_model(
           self._mj_model, impl="jax" if config.impl == "c" else config.impl)

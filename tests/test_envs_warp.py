@@ -61,13 +61,23 @@ def test_warp_pushes_the_object_like_c():
   assert ref.object_push_error(env_w, qvel_w, qvel_c, ref.free_step(env_c, state_c)) < 0.3
 
 
-@pytest.mark.parametrize("name,mode", [("", "JAX"), ("warp_staged", "WARP_STAGED"),
-                                       ("none", "NONE")])
+def _graph_mode_env(name: str):
+  return envs.load("ShadowLift", config_overrides={
+      "impl": "warp", "data.synthetic_objects": 2, "warp.max_worlds": 2,
+      "warp.graph_mode": name})
+
+
+@pytest.mark.parametrize("name,mode", [("", "JAX"), ("none", "NONE")])
 def test_graph_mode_reaches_the_model(name, mode):
   """`warp.graph_mode` picks Warp's CUDA-graph capture; "" keeps MJX's own
   choice, which is "jax" on the CPU (this machine) and "warp" on a GPU."""
   import warp  # pylint: disable=g-import-not-at-top
-  env = envs.load("ShadowLift", config_overrides={
-      "impl": "warp", "data.synthetic_objects": 2, "warp.max_worlds": 2,
-      "warp.graph_mode": name})
+  env = _graph_mode_env(name)
   assert env.mjx_model.opt._impl.graph_mode == warp.JaxCallableGraphMode[mode]
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="the CPU's refusal")
+def test_gpu_graph_modes_are_refused_on_the_cpu():
+  # Warp's CPU FFI calls refuse them only at the first step, inside XLA.
+  with pytest.raises(ValueError, match="warp.graph_mode='warp_staged'.*GPU"):
+    _graph_mode_env("warp_staged")

@@ -77,7 +77,7 @@ case "$job" in
     # The newest checkpoint, the exported policy and the logs come back as one
     # file ($OUT returns at most 8 files), so a run cut by the call's limit can
     # resume on a fresh machine: untar into the run folder and carry it again.
-    ( cd "$run" && newest=$(ls train/checkpoints/step_*.json 2>/dev/null | tail -1) \
+    ( cd "$run" && newest=$(newest_checkpoint .) && [ -n "$newest" ] \
       && { find train -path train/tb -prune -o -path train/checkpoints -prune \
              -o -path train/previous -prune -o -type f -print
            echo "$newest"; echo "${newest%.json}.npz"; } > /tmp/train_files \

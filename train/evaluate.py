@@ -363,7 +363,8 @@ def intent_parts(rec: Mapping[str, np.ndarray], part_masks: Mapping[str, np.ndar
   return out
 
 
-def _fmt_rate(m: Mapping[str, Any]) -> str:
+def fmt_rate(m: Mapping[str, Any]) -> str:
+  """A rate of a report (`{"value", "ci"}`) as "12.3 [10.1, 14.8]" percent."""
   v, (lo, hi) = m["value"], m["ci"]
   if v is None or (isinstance(v, float) and math.isnan(v)):
     return "n/a"
@@ -405,7 +406,7 @@ def _intent_table(title: str, key: str, rows: Mapping[str, Mapping[str, Any]],
            f"|---|---|---|{isr_rule}---|\n"]
   for name, it in rows.items():
     isr = f" {100 * it['isr']:.1f} |" if with_isr else ""
-    lines.append(f"| {name} | {it['episodes']} | {_fmt_rate(it['touched_requested_part'])} |"
+    lines.append(f"| {name} | {it['episodes']} | {fmt_rate(it['touched_requested_part'])} |"
                  f"{isr} {100 * it['gsr']:.1f} |\n")
   return lines
 
@@ -432,9 +433,9 @@ def markdown_table(report: Mapping[str, Any]) -> str:
           "| SD |\n|---|---|---|---|---|---|---|\n")
 
   def row(name, s):
-    return (f"| {name} | {s['episodes']} | {_fmt_rate(s['gsr'])} | "
-            f"{_fmt_rate(s['gsr_latched'])} | {_fmt_mean(s['msad_cm'])} | "
-            f"{_fmt_rate(s['isr'])} | {_fmt_mean(s['sd'])} |\n")
+    return (f"| {name} | {s['episodes']} | {fmt_rate(s['gsr'])} | "
+            f"{fmt_rate(s['gsr_latched'])} | {_fmt_mean(s['msad_cm'])} | "
+            f"{fmt_rate(s['isr'])} | {_fmt_mean(s['sd'])} |\n")
 
   lines = ["# Evaluation\n\n",
            f"Policy: `{report.get('policy_dir', '')}`; {report.get('note', '')}\n\n",

@@ -1,6 +1,6 @@
 """Side-by-side table of two `eval.json` reports (same rows, seeds, episodes).
 
-    python docs/results/gpu-2026-12-25/compare.py A/eval.json B/eval.json [--names a b]
+    .venv/bin/python docs/results/gpu-2026-12-25/compare.py A/eval.json B/eval.json [--names a b]
 
 Prints Markdown: per split GSR (20-step) and ISR; per category GSR of every
 split; and, for the handle parts, how often the hand touched the part asked for.
@@ -12,12 +12,9 @@ from __future__ import annotations
 import argparse
 import json
 
+from second_grasp_jax.train.evaluate import fmt_rate
+
 HANDLE_PARTS = ("mug:handle", "pan:handle", "kettle:handle", "mug:body", "kettle:body")
-
-
-def _pct(stat: dict) -> str:
-  lo, hi = stat["ci"]
-  return f"{100 * stat['value']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}]"
 
 
 def _row(cells: list[str]) -> str:
@@ -28,13 +25,13 @@ def compare(reports: list[dict], names: list[str]) -> str:
   lines = [_row(["split", "metric", *names]), _row(["---"] * (2 + len(names)))]
   for split in reports[0]["splits"]:
     for metric in ("gsr", "isr"):
-      cells = [_pct(r["splits"][split]["overall"][metric]) for r in reports]
+      cells = [fmt_rate(r["splits"][split]["overall"][metric]) for r in reports]
       lines.append(_row([split, metric.upper(), *cells]))
   lines += ["", _row(["split", "category", "episodes", *[f"GSR {n}" for n in names]]),
             _row(["---"] * (3 + len(names)))]
   for split in reports[0]["splits"]:
     for cat, stats in reports[0]["splits"][split]["per_category"].items():
-      cells = [_pct(r["splits"][split]["per_category"][cat]["gsr"]) for r in reports]
+      cells = [fmt_rate(r["splits"][split]["per_category"][cat]["gsr"]) for r in reports]
       lines.append(_row([split, cat, str(stats["episodes"]), *cells]))
   lines += ["", _row(["split", "asked for", "episodes",
                       *[f"touched it {n}" for n in names]]),
@@ -44,7 +41,7 @@ def compare(reports: list[dict], names: list[str]) -> str:
     for part in HANDLE_PARTS:
       if part not in parts:
         continue
-      cells = [_pct(r["splits"][split]["intent_parts"][part]["touched_requested_part"]) for r in reports]
+      cells = [fmt_rate(r["splits"][split]["intent_parts"][part]["touched_requested_part"]) for r in reports]
       lines.append(_row([split, part, str(parts[part]["episodes"]), *cells]))
   return "\n".join(lines)
 

@@ -87,12 +87,14 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # the gpu preset's 300 objects (envs/budget.py; `second-grasp env-check
       # --budget`); 48 / 192 overflowed on the GPU.
       # graph_mode: how Warp's CUDA graphs are captured (warp.JaxCallableGraphMode
-      # by name: "none", "jax", "warp", "warp_staged", "warp_staged_ex"; ""
-      # keeps MJX's default, "warp" on a GPU). "warp" captures a new graph,
-      # allocations included, whenever JAX passes new buffer addresses
-      # (NVIDIA/warp#989, #1157); the staged modes copy through fixed buffers.
-      # A run ran out of Warp memory at 142 M steps on one H100 (docs/gpu.md,
-      # the thirty-third session).
+      # by name: "none", "jax", "warp", "warp_staged", "warp_staged_ex"). ""
+      # is "warp_staged" on a GPU and MJX's default ("jax") on the CPU. MJX's
+      # GPU default, "warp", captures a new graph, allocations included,
+      # whenever JAX passes new buffer addresses (NVIDIA/warp#989, #1157): a
+      # run ran out of Warp memory after 142 M steps on one H100. Under
+      # "warp_staged" (copies through fixed buffers) a run went to 294.6 M
+      # steps on one H200 with memory flat at 26 GB (docs/gpu.md, the
+      # thirty-third and thirty-fourth sessions).
       warp=dict(max_worlds=16384, contacts_per_world=112, njmax=640, graph_mode=""),
       ctrl_dt=1.0 / 60.0,         # 60 Hz control, as the peers
       sim_dt=1.0 / 120.0,         # 2 substeps per control step, as the peers
@@ -207,15 +209,18 @@ WARP_GPU_ONLY_GRAPH_MODES = ("warp", "warp_staged", "warp_staged_ex")
 
 
 def warp_graph_mode(name: str, backend: str):
-  """`warp.JaxCallableGraphMode` of an `env.warp.graph_mode` name; None for ""
-  (MJX picks: "warp" on a GPU, "jax" on the CPU).
+  """`warp.JaxCallableGraphMode` of an `env.warp.graph_mode` name. "" is
+  WARP_STAGED on a GPU (see the config's comment) and None on the CPU (MJX
+  picks "jax" there).
 
   Raises:
     ValueError: for a mode Warp captures itself on the CPU backend, where its
       FFI calls refuse it at the first step.
   """
   if not name:
-    return None
+    if backend == "cpu":
+      return None
+    name = "warp_staged"
   if backend == "cpu" and name in WARP_GPU_ONLY_GRAPH_MODES:
     raise ValueError(f"env config warp.graph_mode={name!r}: Warp captures "
                      "CUDA graphs only on a GPU; on the CPU use '', 'jax' or 'none'")
@@ -245,7 +250,7 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
     if not cfg_get(key) >= 1:
       bad(key, "must be >= 1")
   if cfg.warp.graph_mode not in WARP_GRAPH_MODES:
-    bad("warp.graph_mode", f"not one of {WARP_GRAPH_MODES} ('' = MJX's default)")
+    bad("warp.graph_mode", f"not one of {WARP_GRAPH_MODES} ('' = warp_staged on a GPU)")
   if not cfg.wrist_z_max > 0.9:
     bad("wrist_z_max", "must be above the lift goal (> 0.9 m)")
   for key in ("ctrl_dt", "sim_dt"):

@@ -13,6 +13,7 @@ import pytest
 pytest.importorskip("warp")
 
 from second_grasp_jax import envs  # pylint: disable=g-import-not-at-top
+from second_grasp_jax.envs import lift  # pylint: disable=g-import-not-at-top
 import physics_reference as ref  # pylint: disable=g-import-not-at-top
 
 ROWS = np.array([0, 1, 2], np.int32)
@@ -69,11 +70,22 @@ def _graph_mode_env(name: str):
 
 @pytest.mark.parametrize("name,mode", [("", "JAX"), ("none", "NONE")])
 def test_graph_mode_reaches_the_model(name, mode):
-  """`warp.graph_mode` picks Warp's CUDA-graph capture; "" keeps MJX's own
-  choice, which is "jax" on the CPU (this machine) and "warp" on a GPU."""
+  """`warp.graph_mode` picks Warp's CUDA-graph capture; "" is MJX's own
+  choice, "jax", on the CPU (this machine)."""
   import warp  # pylint: disable=g-import-not-at-top
   env = _graph_mode_env(name)
   assert env.mjx_model.opt._impl.graph_mode == warp.JaxCallableGraphMode[mode]
+
+
+@pytest.mark.parametrize("name,backend,mode", [
+    ("", "gpu", "WARP_STAGED"), ("", "cpu", None), ("warp", "gpu", "WARP"),
+    ("jax", "cpu", "JAX")])
+def test_graph_mode_names(name, backend, mode):
+  """"" is warp_staged on a GPU: MJX's "warp" ran out of memory in a long run
+  (envs.lift's config comment); other names map to the mode of that name."""
+  import warp  # pylint: disable=g-import-not-at-top
+  expected = None if mode is None else warp.JaxCallableGraphMode[mode]
+  assert lift.warp_graph_mode(name, backend) == expected
 
 
 @pytest.mark.skipif(jax.default_backend() != "cpu", reason="the CPU's refusal")

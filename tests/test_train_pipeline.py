@@ -475,6 +475,13 @@ def test_gpu_env_overrides_are_env_keys_and_eval_switches_randomisation_off(
   assert seen["randomize.pseudo_pose_reset"] == 0.0
   assert seen["randomize.part_weights"] == ()
   assert seen["impl"] == "warp"
+  # a training run's own pseudo-pose folder is for training only: evaluation
+  # reads the rows of the run it evaluates on
+  hook = config.load("gpu", ["env.overrides=('data.pseudo_pose_dir=/elsewhere/ik_hook',)"])
+  assert envio.env_overrides(hook, dirs)["data.pseudo_pose_dir"] == "/elsewhere/ik_hook"
+  envio.eval_env(hook, dirs)
+  assert seen["data.pseudo_pose_dir"] == str(dirs["ik"])
+  assert seen["data.objects_dir"] == str(dirs["objects"])
 
 
 def test_eval_diagnosis_keys_set_size_mass_and_categories(monkeypatch, tmp_path):

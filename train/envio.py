@@ -36,13 +36,18 @@ def env_name(cfg: cfglib.ConfigDict) -> str:
   return name
 
 
+def run_data_dirs(dirs: Mapping[str, pathlib.Path]) -> dict[str, str]:
+  """The env's data keys for a run's objects, contact maps and pseudo poses."""
+  return {"data.objects_dir": str(dirs["objects"]),
+          "data.contact_dir": str(dirs["contact"]),
+          "data.pseudo_pose_dir": str(dirs["ik"])}
+
+
 def env_overrides(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]
                   ) -> dict[str, Any]:
   """Dotted overrides of the env config for this run."""
   over: dict[str, Any] = {
-      "data.objects_dir": str(dirs["objects"]),
-      "data.contact_dir": str(dirs["contact"]),
-      "data.pseudo_pose_dir": str(dirs["ik"]),
+      **run_data_dirs(dirs),
       "episode_length": int(cfg.ppo.episode_length),
       "success.radius": float(cfg.eval.success_radius),
       "success.hold_steps": int(cfg.eval.success_steps),
@@ -125,7 +130,10 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   engine (envs/physics_c.py).
   """
   ev = cfg.eval
-  env = _load_full(cfg, dirs, eval_overrides(cfg))
+  # A policy's env.overrides may name its training run's data folders (e.g.
+  # data.pseudo_pose_dir=runs/gpu_arcs/ik_hook); evaluated on another run, or
+  # on a fresh clone without them, the rows are this run's.
+  env = _load_full(cfg, dirs, {**eval_overrides(cfg), **run_data_dirs(dirs)})
   objects_dir = pathlib.Path(dirs["objects"])
   splits = object_splits(objects_dir)
   keep = tuple(ev.categories)

@@ -5,8 +5,9 @@
 #   .wc4              coacd, pyopengl, embreex, mink (+ daqp, qpsolvers): carried
 #                     in a chunk call only when a job needs them (videos,
 #                     an objects stage)
-#   .wc6              mujoco-mjx: a chunk call of its own before `setup`, which
-#                     installs it with .whl (the tree and .whl passed 64 MiB)
+#   .wc6              mujoco-mjx (installed by `setup` with .whl), mujoco-warp,
+#                     orbax-checkpoint, manifold3d: a chunk call of its own
+#                     before `setup` (the tree and .whl passed 64 MiB)
 #   runs/gpu          the gpu preset's objects, contact maps and pseudo poses,
 #                     trimmed for the transfer (scripts/pack_run.sh)
 #   runs/gpu_cut, runs/gpu_split   the box-split experiment (below)
@@ -71,6 +72,10 @@ if [ ! -d .whl ]; then
   # 7 MiB: with the tree at 24.6 MiB (the thirty-third session) the .whl call
   # came to 64.6 MiB; gpu_session.sh setup installs it with .whl in one pip run
   mv .whl/mujoco_mjx-* .wc6/
+  # 5.4 MB more (their own top-level packages, so `setup` installs them with
+  # the chunks' other wheels): with the tree at 31.8 MiB (the thirty-fourth
+  # session) .whl's call came to 64.5 MiB
+  mv .whl/mujoco_warp-* .whl/orbax_checkpoint-* .whl/manifold3d-* .wc6/
   w=$(ls .whl/warp_lang-*.whl)
   # The md5 goes with the last chunk, so `setup` joins the parts only once all
   # have been stashed.

@@ -5,8 +5,9 @@
 #   .wc1 .wc2 .wc3 .wc5 .wc7  warp-lang split in five 30 MB chunks (+ its md5
 #                  in .wc7, the last; four chunks, md5 in .wc5, before the
 #                  thirty-third session)
-#   .wc6/          mujoco-mjx (a chunk call before setup: .whl and the tree
-#                  passed 64 MiB in the thirty-third session)
+#   .wc6/          mujoco-mjx, mujoco-warp, orbax-checkpoint, manifold3d (a
+#                  chunk call before setup: .whl and the tree passed 64 MiB
+#                  in the thirty-third and thirty-fourth sessions)
 #   .gpucache/     optional: compiled Warp kernels and XLA programs of an
 #                  earlier machine (`cache-out`), so a fresh one skips compiling
 # Usage: bash scripts/gpu_session.sh chunk          # stash a warp chunk in /root/wc
@@ -81,7 +82,8 @@ setup() {
            --target /tmp/site /root/wc/warp_lang-*.whl \
       && touch /tmp/site/.warp
   fi
-  # Other wheels that travelled with the chunks (coacd, pyopengl, mink, embreex).
+  # Other wheels that travelled with the chunks (.wc6's mujoco-warp, orbax,
+  # manifold3d; .wc4's coacd, pyopengl, mink, embreex).
   extra=$(ls /root/wc/*.whl 2>/dev/null | grep -v 'warp_lang\|mujoco_mjx' || true)
   extra_stamp=$(echo "$extra" | md5sum | cut -c1-12)
   if [ -n "$extra" ] && [ ! -f "/tmp/site/.extra-$extra_stamp" ]; then

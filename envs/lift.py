@@ -93,7 +93,7 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
       # whenever JAX passes new buffer addresses (NVIDIA/warp#989, #1157): a
       # run ran out of Warp memory after 142 M steps on one H100. Under
       # "warp_staged" (copies through fixed buffers) a run went to 294.6 M
-      # steps on one H200 with memory flat at 26 GB (docs/gpu.md, the
+      # steps on one H200 with memory flat at 26,073 MiB (docs/gpu.md, the
       # thirty-third and thirty-fourth sessions).
       warp=dict(max_worlds=16384, contacts_per_world=112, njmax=640, graph_mode=""),
       ctrl_dt=1.0 / 60.0,         # 60 Hz control, as the peers

@@ -376,13 +376,11 @@ class LiftEnv:
             "install -e '.[warp]' (warp-lang==1.19.0; fast on a GPU, also runs "
             f"on the CPU), or use impl='jax' ({type(e).__name__}: {e})") from e
     # impl="c": C steps the physics; MJX's jax impl computes the rest.
-    if config.impl == "warp":
-      self._mjx_model = mjx.put_model(
-          self._mj_model, impl="warp",
-          graph_mode=warp_graph_mode(config.warp.graph_mode, jax.default_backend()))
-    else:
-      self._mjx_model = mjx.put_model(
-          self._mj_model, impl="jax" if config.impl == "c" else config.impl)
+    mjx_impl = "jax" if config.impl == "c" else config.impl
+    warp_args = ({"graph_mode": warp_graph_mode(config.warp.graph_mode,
+                                                jax.default_backend())}
+                 if mjx_impl == "warp" else {})
+    self._mjx_model = mjx.put_model(self._mj_model, impl=mjx_impl, **warp_args)
     self._n_substeps = int(round(config.ctrl_dt / config.sim_dt))
     self._c_substeps = (physics_c.CSubsteps(self.mj_model_for_row, self._n_substeps)
                         if config.impl == "c" else None)

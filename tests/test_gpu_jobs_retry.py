@@ -9,6 +9,8 @@ import os
 import pathlib
 import shutil
 import subprocess
+import tarfile
+import time
 
 import pytest
 
@@ -95,3 +97,38 @@ def test_gpu_memory_is_logged_and_the_logger_stopped(tmp_path):
     ps = subprocess.run(["pgrep", "-f", str(tmp_path / "bin" / "nvidia-smi")],
                         capture_output=True, text=True, check=False)
     assert ps.stdout.strip() == ""  # killed when the job ended
+
+
+STUBBORN_PYTHON = """#!/usr/bin/env bash
+# writes a checkpoint, then ignores SIGTERM (as a process inside a CUDA call can)
+touch "$RUN/train/checkpoints/step_000000000001.json" "$RUN/train/checkpoints/step_000000000001.npz"
+trap '' TERM
+sleep 120
+"""
+
+
+def test_a_pipeline_that_ignores_sigterm_is_killed_and_its_checkpoint_returned(tmp_path):
+  """TRAIN_S bounds the whole job, the checkpoint tar included, so a call of
+  TRAIN_S plus a few seconds gets train_state.tgz back."""
+  if shutil.which("bash") is None or shutil.which("timeout") is None:
+    pytest.skip("needs bash and coreutils timeout")
+  (tmp_path / "scripts").mkdir()
+  shutil.copy(REPO / "scripts" / "gpu_jobs.sh", tmp_path / "scripts")
+  bin_dir = tmp_path / "bin"
+  bin_dir.mkdir()
+  fake = bin_dir / "python3"
+  fake.write_text(STUBBORN_PYTHON)
+  fake.chmod(0o755)
+  run = tmp_path / "runs" / "x"
+  (run / "train" / "checkpoints").mkdir(parents=True)
+  env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}", RUN=str(run),
+             TRAIN_S="24", OUT=str(tmp_path / "out"))
+  start = time.monotonic()
+  subprocess.run(["bash", "scripts/gpu_jobs.sh", "train", "--until", "train"],
+                 cwd=tmp_path, env=env, check=False, capture_output=True, text=True,
+                 timeout=60)
+  elapsed = time.monotonic() - start
+  # 4 s for the pipeline, then SIGTERM (ignored) and SIGKILL 10 s later
+  assert elapsed < 24, elapsed
+  with tarfile.open(tmp_path / "out" / "train_state.tgz") as tar:
+    assert "./train/checkpoints/step_000000000001.json" in tar.getnames()

@@ -33,31 +33,39 @@ while :; do echo "now, 0, 100 MiB, 80000 MiB"; sleep 0.2; done
 """
 
 
-def _run_train(tmp_path, plan: list[str], nvidia_smi: bool = False) -> list[str]:
-  """Runs the train job with the fake pipeline (and a fake `nvidia-smi` when
-  asked); returns the argument lines of each attempt."""
-  if shutil.which("bash") is None:
-    pytest.skip("needs bash")
+def _fake_job_dir(tmp_path, python: str, nvidia_smi: bool = False):
+  """A copy of the script beside a fake `python3` (and `nvidia-smi`) on a PATH
+  of its own, and an empty run folder; returns (env, run)."""
+  if shutil.which("bash") is None or shutil.which("timeout") is None:
+    pytest.skip("needs bash and coreutils timeout")
   (tmp_path / "scripts").mkdir()
   shutil.copy(REPO / "scripts" / "gpu_jobs.sh", tmp_path / "scripts")
   bin_dir = tmp_path / "bin"
   bin_dir.mkdir()
-  fake = bin_dir / "python3"
-  fake.write_text(FAKE_PYTHON)
-  fake.chmod(0o755)
-  if nvidia_smi:
-    smi = bin_dir / "nvidia-smi"
-    smi.write_text(FAKE_NVIDIA_SMI)
-    smi.chmod(0o755)
+  fakes = {"python3": python, **({"nvidia-smi": FAKE_NVIDIA_SMI} if nvidia_smi else {})}
+  for name, text in fakes.items():
+    (bin_dir / name).write_text(text)
+    (bin_dir / name).chmod(0o755)
   run = tmp_path / "runs" / "x"
   (run / "train" / "checkpoints").mkdir(parents=True)
-  (tmp_path / "plan").write_text("\n".join(plan) + "\n")
   env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}", RUN=str(run),
-             TRAIN_S="300", PLAN=str(tmp_path / "plan"),
-             CALLS=str(tmp_path / "calls"), OUT=str(tmp_path / "out"))
+             OUT=str(tmp_path / "out"))
+  return env, run
+
+
+def _train_job(tmp_path, env):
   subprocess.run(["bash", "scripts/gpu_jobs.sh", "train", "--until", "train"],
                  cwd=tmp_path, env=env, check=False, capture_output=True, text=True,
                  timeout=60)
+
+
+def _run_train(tmp_path, plan: list[str], nvidia_smi: bool = False) -> list[str]:
+  """Runs the train job with the fake pipeline (and a fake `nvidia-smi` when
+  asked); returns the argument lines of each attempt."""
+  env, _ = _fake_job_dir(tmp_path, FAKE_PYTHON, nvidia_smi)
+  (tmp_path / "plan").write_text("\n".join(plan) + "\n")
+  env.update(TRAIN_S="300", PLAN=str(tmp_path / "plan"), CALLS=str(tmp_path / "calls"))
+  _train_job(tmp_path, env)
   return (tmp_path / "calls").read_text().splitlines()
 
 
@@ -110,23 +118,10 @@ sleep 120
 def test_a_pipeline_that_ignores_sigterm_is_killed_and_its_checkpoint_returned(tmp_path):
   """TRAIN_S bounds the whole job, the checkpoint tar included, so a call of
   TRAIN_S plus a few seconds gets train_state.tgz back."""
-  if shutil.which("bash") is None or shutil.which("timeout") is None:
-    pytest.skip("needs bash and coreutils timeout")
-  (tmp_path / "scripts").mkdir()
-  shutil.copy(REPO / "scripts" / "gpu_jobs.sh", tmp_path / "scripts")
-  bin_dir = tmp_path / "bin"
-  bin_dir.mkdir()
-  fake = bin_dir / "python3"
-  fake.write_text(STUBBORN_PYTHON)
-  fake.chmod(0o755)
-  run = tmp_path / "runs" / "x"
-  (run / "train" / "checkpoints").mkdir(parents=True)
-  env = dict(os.environ, PATH=f"{bin_dir}:{os.environ['PATH']}", RUN=str(run),
-             TRAIN_S="24", OUT=str(tmp_path / "out"))
+  env, _ = _fake_job_dir(tmp_path, STUBBORN_PYTHON)
+  env["TRAIN_S"] = "24"
   start = time.monotonic()
-  subprocess.run(["bash", "scripts/gpu_jobs.sh", "train", "--until", "train"],
-                 cwd=tmp_path, env=env, check=False, capture_output=True, text=True,
-                 timeout=60)
+  _train_job(tmp_path, env)
   elapsed = time.monotonic() - start
   # 4 s for the pipeline, then SIGTERM (ignored) and SIGKILL 10 s later
   assert elapsed < 24, elapsed

@@ -3,7 +3,7 @@
 # Each job writes its figures under $OUT (default ./gpu_out) and bounds itself
 # with `timeout` so a call returns what finished. `-k`: a python process in a
 # Warp/CUDA call can outlive SIGTERM (the thirty-fifth session's evaluation
-# ran 20 s past EVAL_S=150 and its call was cut with nothing returned), so
+# ran at least 15 s past EVAL_S=150 and its call was cut with nothing returned), so
 # SIGKILL follows 10 s later.
 set -uo pipefail
 OUT=${OUT:-gpu_out}; mkdir -p "$OUT"; OUT=$(cd "$OUT" && pwd)  # absolute: jobs cd

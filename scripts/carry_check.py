@@ -37,7 +37,10 @@ def tree_files(root: pathlib.Path) -> list[pathlib.Path]:
 
 
 def folder_bytes(path: pathlib.Path) -> int:
-  """Bytes of the regular files under `path` (links not followed)."""
+  """Bytes of the regular files under `path`, or of `path` itself when it is
+  a file (links not followed)."""
+  if path.is_file():
+    return path.stat().st_size
   total = 0
   for dirpath, _, files in os.walk(path):
     for f in files:

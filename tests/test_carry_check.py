@@ -36,6 +36,7 @@ def test_tree_counts_tracked_and_unignored_files_only(repo):
   wc1, none = rows
   assert wc1 == {"carry": ".wc1", "bytes": 5000, "total": tree + 5000, "fits": True}
   assert none["bytes"] is None and not none["fits"]
+  assert carry_check.folder_bytes(repo / ".wc1" / "warp.part.aa") == 5000
 
 
 def test_a_call_over_the_limit_fails(repo, monkeypatch, capsys):

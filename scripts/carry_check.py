@@ -89,5 +89,6 @@ def main(argv: list[str] | None = None) -> int:
     over |= not r["fits"]
   return 2 if missing else 1 if over else 0
 
+
 if __name__ == "__main__":
   sys.exit(main())

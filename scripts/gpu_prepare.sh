@@ -147,7 +147,11 @@ if want gpu_arcs && [ -d runs/gpu_arcs ] && [ ! -d runs/gpu_arcs/ik_hook ]; then
   $PY scripts/hook_pseudo_poses.py runs/gpu_arcs \
     docs/results/cpu-2026-12-25-handle-arcs/hook_mugs runs/gpu_arcs/ik_hook
 fi
-du -sh .whl .wc0 .wc1 .wc2 .wc3 .wc4 .wc5 .wc6 .wc7 runs/gpu runs/gpu_cut runs/gpu_split runs/gpu_split_ft \
-  runs/gpu_big runs/gpu_arcs 2>/dev/null || true  # some are not made
-# Does each call (the tree beside one carry) fit the 64 MiB a call takes?
-$PY scripts/carry_check.py || echo "gpu_prepare.sh: a call would be refused for its size (above)" >&2
+# The size of each call (the tree beside one chunk, .whl or run folder) against
+# the 64 MiB a call takes; some run folders are not made.
+made=()
+for r in runs/gpu runs/gpu_cut runs/gpu_split runs/gpu_split_ft runs/gpu_big runs/gpu_arcs; do
+  [ -d "$r" ] && made+=("$r")
+done
+$PY scripts/carry_check.py ${made[@]+"${made[@]}"} \
+  || echo "gpu_prepare.sh: a call would be refused for its size (above)" >&2

@@ -198,6 +198,10 @@ def default_config(name: str = "ShadowLift") -> config_lib.ConfigDict:
           # > 0 (m): objects whose half bounding-box diagonal exceeds it load
           # scaled down to it (the paper rescales its objects to 6-15 cm: 0.15)
           max_extent=0.0,
+          # > 0 (m): every object loads scaled, up or down, to exactly this half
+          # bounding-box diagonal (one of the paper's scale factors; exclusive
+          # with max_extent)
+          fit_extent=0.0,
       ),
   ))
 
@@ -296,6 +300,10 @@ def validate_config(cfg: config_lib.ConfigDict) -> None:
     bad("randomize.object_scales", "needs one or more scales in [0.2, 5]")
   if not cfg.data.max_extent >= 0:
     bad("data.max_extent", "must be >= 0 (m; 0: objects as made)")
+  if not cfg.data.fit_extent >= 0:
+    bad("data.fit_extent", "must be >= 0 (m; 0: objects as made)")
+  if cfg.data.fit_extent > 0 and cfg.data.max_extent > 0:
+    bad("data.fit_extent", "set it or data.max_extent, not both")
   if not cfg.randomize.max_scaled_extent >= 0:
     bad("randomize.max_scaled_extent", "must be >= 0 (m; 0: no limit)")
   pw = cfg.randomize.part_weights
@@ -396,7 +404,7 @@ class LiftEnv:
             nq_hand, num_tips, max_points=config.max_points,
             scales=tuple(float(v) for v in config.randomize.object_scales),
             max_scaled_extent=float(config.randomize.max_scaled_extent),
-            max_extent=float(d.max_extent))
+            max_extent=float(d.max_extent), fit_extent=float(d.fit_extent))
       else:
         bank = bank_lib.synthetic(d.synthetic_objects, config.max_boxes, nq_hand,
                                   num_tips, seed=d.seed)

@@ -476,12 +476,18 @@ def half_diagonal(collision: Mapping[str, Any]) -> float:
 
 
 def _load_scales(collision: Mapping[str, Any], scales: Sequence[float],
-                 max_extent: float, max_scaled_extent: float) -> list[float]:
+                 max_extent: float, max_scaled_extent: float,
+                 fit_extent: float = 0.0) -> list[float]:
   """The uniform scales one object's rows are loaded at (`load`'s rules)."""
-  if max_extent <= 0 and max_scaled_extent <= 0:
+  if max_extent <= 0 and max_scaled_extent <= 0 and fit_extent <= 0:
     return list(scales)
   extent = half_diagonal(collision)
-  fit = min(1.0, max_extent / extent) if max_extent > 0 and extent > 0 else 1.0
+  if fit_extent > 0 and extent > 0:
+    fit = fit_extent / extent
+  elif max_extent > 0 and extent > 0:
+    fit = min(1.0, max_extent / extent)
+  else:
+    fit = 1.0
   return [copy * fit for copy in scales
           if copy == 1.0 or max_scaled_extent <= 0
           or copy * fit * extent <= max_scaled_extent]
@@ -489,7 +495,8 @@ def _load_scales(collision: Mapping[str, Any], scales: Sequence[float],
 
 def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
          num_fingers: int, max_points: int = 64, scales: Sequence[float] = (1.0,),
-         max_scaled_extent: float = 0.0, max_extent: float = 0.0
+         max_scaled_extent: float = 0.0, max_extent: float = 0.0,
+         fit_extent: float = 0.0
          ) -> tuple[ObjectBank, list[str], list[str]]:
   """Builds the bank from a run's objects/, contact/ and ik/<hand>/ folders.
 
@@ -502,6 +509,8 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
   object, x2 of a 30 cm hammer is no household object.
   `max_extent` > 0 (m) first scales each object whose half diagonal exceeds it
   down to it, as the paper's protocol rescales objects to 6-15 cm (0.15).
+  `fit_extent` > 0 (m) instead scales every object, up or down, to exactly
+  that half diagonal (one of the paper's scale factors 0.06-0.15).
 
   Returns:
     (bank, row_names "<object_id>#<intent>" ("...@x<s>" for s != 1), skipped
@@ -534,7 +543,8 @@ def load(objects_dir, contact_dir, ik_dir, max_boxes: int, nq_hand: int,
     try:
       if oi not in cache:
         collision = dict(np.load(records[oi][1]))
-        sizes[oi] = _load_scales(collision, scales, max_extent, max_scaled_extent)
+        sizes[oi] = _load_scales(collision, scales, max_extent, max_scaled_extent,
+                                 fit_extent)
         cache[oi] = collision
       targets = poses.get("fingertip_targets")
       targets = (np.zeros((num_fingers, 3)) if targets is None

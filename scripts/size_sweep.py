@@ -4,21 +4,32 @@ it lifts, and how much of that is size rather than mass.
 Each condition `X` or `X:M` evaluates the policy on RUN's rows with
 `eval.max_extent=X` (objects whose half bounding-box diagonal exceeds X
 metres scaled down to X at constant density; 0 keeps them as made) and
-`eval.mass_scale=M` (default 1). One `second-grasp eval --policy` per
-condition; its eval.json/md land in OUT/<condition>/ (":" written "_m",
-e.g. OUT/0.15_m2/; written last, so a
-sweep that is stopped resumes: conditions with an eval.json are skipped, and
-one that fails is reported and the rest still run). Then the table:
-OUT/size_sweep.md and .json, the objects' half diagonals and masses as
-evaluated (`envs.object_bank.half_diagonal` over the convex pieces, masses
-from the object records), GSR with its 95 % interval, the share not lifted,
-ISR, and GSR by requested part.
+`eval.mass_scale=M` (default 1); `=X` (or `=X:M`) uses `eval.fit_extent=X`
+instead: every object scaled, up or down, to exactly X. One `second-grasp
+eval --policy` per condition; its eval.json/md land in OUT/<condition>/ (":"
+written "_m", "=" written "fit", e.g. OUT/0.15_m2/, OUT/fit0.06/; written
+last, so a sweep that is stopped resumes: conditions with an eval.json are
+skipped, and one that fails is reported and the rest still run). Then one
+table per split: OUT/size_sweep.md and .json, the objects' half diagonals
+and masses as evaluated (`envs.object_bank.half_diagonal` over the convex
+pieces, masses from the object records; with one `--category`), GSR with its
+95 % interval, the share not lifted, ISR, and GSR by requested part.
+
+`--paper` sweeps the paper's protocol as this project reads it: DexGraspNet
+objects at scale factors 0.06, 0.08, 0.10, 0.12 and 0.15 (appendix,
+"Simulation and Training Setup"), here every object at each of those half
+diagonals (`=0.06,...,=0.15`). A last row pools the five conditions'
+episodes (GSR and ISR, Wilson intervals), and a second table gives the pooled
+GSR per category.
 
 Usage (the eighteenth session's kettle table, docs/benchmarks/train.md):
   .venv/bin/python scripts/size_sweep.py --run RUN --policy DIR --out OUT \\
       --category kettle --split test_unseen \\
       --conditions 0.15,0.16,0.17,0.18,0,0.15:2,0:0.5
-  add --collate-only to rebuild the table from OUT alone.
+  the paper's protocol on every split:
+  .venv/bin/python scripts/size_sweep.py --run RUN --policy DIR --out OUT \\
+      --paper --split train,test_seen,test_unseen --seeds 0 --episodes 2
+  add --collate-only to rebuild the tables from OUT alone.
 """
 import argparse
 import glob
@@ -26,19 +37,44 @@ import json
 import pathlib
 import subprocess
 import sys
+from typing import NamedTuple
 
 import numpy as np
 
 from second_grasp_jax import io
 
 
-def parse_condition(text: str) -> tuple[float, float]:
-  """'0.15' -> (0.15, 1.0); '0.15:2' -> (0.15, 2.0). Raises ValueError."""
-  extent, _, mass = text.partition(":")
+PAPER_EXTENTS = (0.06, 0.08, 0.10, 0.12, 0.15)  # m: the paper's scale factors
+
+
+class Condition(NamedTuple):
+  """One evaluation's sizes: `extent` m (0: as made) as a cap on larger
+  objects, or with `fit` the size of every object; masses x `mass_scale`."""
+  extent: float
+  mass_scale: float = 1.0
+  fit: bool = False
+
+  @property
+  def label(self) -> str:
+    return (("=" if self.fit else "") + f"{self.extent:g}"
+            + (f":{self.mass_scale:g}" if self.mass_scale != 1 else ""))
+
+  @property
+  def tag(self) -> str:
+    """The condition's folder name under OUT."""
+    return self.label.replace(":", "_m").replace("=", "fit")
+
+
+def parse_condition(text: str) -> Condition:
+  """'0.15' -> Condition(0.15, 1.0); '0.15:2' -> Condition(0.15, 2.0);
+  '=0.06' -> Condition(0.06, 1.0, fit=True). Raises ValueError."""
+  fit = text.startswith("=")
+  extent, _, mass = text[fit:].partition(":")
   x, m = float(extent), float(mass) if mass else 1.0
-  if x < 0 or m <= 0:
-    raise ValueError(f"--conditions {text!r}: need max_extent >= 0 and mass_scale > 0")
-  return x, m
+  if x < 0 or m <= 0 or (fit and x == 0):
+    raise ValueError(f"--conditions {text!r}: need max_extent >= 0 (a fit > 0) "
+                     "and mass_scale > 0")
+  return Condition(x, m, fit)
 
 
 def object_sizes(run: pathlib.Path, category: str, split: str
@@ -60,26 +96,31 @@ def object_sizes(run: pathlib.Path, category: str, split: str
   return out
 
 
-def as_evaluated(sizes, max_extent: float, mass_scale: float):
-  """Half diagonals and masses after eval.max_extent / eval.mass_scale."""
+def as_evaluated(sizes, cond: Condition):
+  """Half diagonals and masses after the condition's scaling and mass factor."""
   hd = np.array([s[0] for s in sizes])
   mass = np.array([s[1] for s in sizes])
-  f = np.minimum(1.0, max_extent / hd) if max_extent > 0 else np.ones_like(hd)
-  return hd * f, mass * f ** 3 * mass_scale
+  if cond.fit:
+    f = cond.extent / hd
+  else:
+    f = np.minimum(1.0, cond.extent / hd) if cond.extent > 0 else np.ones_like(hd)
+  return hd * f, mass * f ** 3 * cond.mass_scale
 
 
-def run_condition(a, tag: str, max_extent: float, mass_scale: float) -> str:
+def run_condition(a, cond: Condition) -> str:
   """Runs one evaluation into OUT/<tag>/; returns '' or an error line."""
+  tag = cond.tag
   dest = pathlib.Path(a.out) / tag
   if (dest / "eval.json").exists():
     print(f"[{tag}] done already: {dest}", flush=True)
     return ""
   cats = "(" + "".join(f"'{c}'," for c in a.category) + ")"
+  size_key = "eval.fit_extent" if cond.fit else "eval.max_extent"
   cmd = [sys.executable, "-m", "second_grasp_jax.cli", "eval", "--policy", a.policy,
          "--run-dir", a.run, "--set", "eval.num_videos=0",
          "--set", f"eval.seeds=({a.seeds},)", "--set",
          f"eval.episodes_per_object={a.episodes}", "--set", f"eval.max_envs={a.max_envs}",
-         "--set", f"eval.max_extent={max_extent}", "--set", f"eval.mass_scale={mass_scale}"]
+         "--set", f"{size_key}={cond.extent}", "--set", f"eval.mass_scale={cond.mass_scale}"]
   if a.category:
     cmd += ["--set", f"eval.categories={cats}"]
   print(f"[{tag}] {' '.join(cmd[2:])}", flush=True)
@@ -93,26 +134,68 @@ def run_condition(a, tag: str, max_extent: float, mass_scale: float) -> str:
   return ""
 
 
-def table_row(tag, split_stats, sizes, max_extent, mass_scale, parts):
+def _rng(v) -> str:
+  return f"{v[0]:.3g}-{v[1]:.3g}" if v else "-"
+
+
+def _pct(v) -> str:
+  return "-" if v is None else f"{100 * v:.1f}"
+
+
+def table_row(cond: Condition, split_stats, sizes, parts):
   """One Markdown row and its JSON record from an eval.json split."""
   overall = split_stats["overall"]
-  hd, mass = as_evaluated(sizes, max_extent, mass_scale) if sizes else ([], [])
+  hd, mass = as_evaluated(sizes, cond) if sizes else ([], [])
   gsr, ci = overall["gsr"]["value"], overall["gsr"]["ci"]
   by_part = {k.split(":", 1)[1]: v["gsr"] for k, v in split_stats["intent_parts"].items()}
-  rec = dict(condition=tag, max_extent=max_extent, mass_scale=mass_scale,
+  rec = dict(condition=cond.tag, max_extent=0.0 if cond.fit else cond.extent,
+             fit_extent=cond.extent if cond.fit else 0.0, mass_scale=cond.mass_scale,
              episodes=overall["episodes"], gsr=gsr, gsr_ci=ci,
              not_lifted=overall["outcomes"]["not_lifted"], isr=overall["isr"]["value"],
              gsr_by_part={p: by_part.get(p) for p in parts},
              half_diagonal_m=[float(np.min(hd)), float(np.max(hd))] if len(hd) else None,
              mass_kg=[float(np.min(mass)), float(np.max(mass))] if len(mass) else None)
-  rng = lambda v: f"{v[0]:.3g}-{v[1]:.3g}" if v else "-"
-  part_txt = " / ".join("-" if by_part.get(p) is None else f"{100 * by_part[p]:.1f}"
-                        for p in parts)
-  label = f"{max_extent:g}" + (f":{mass_scale:g}" if mass_scale != 1 else "")
-  line = (f"| {label} | {rng(rec['half_diagonal_m'])} | {rng(rec['mass_kg'])} | "
+  part_txt = " / ".join(_pct(by_part.get(p)) for p in parts)
+  line = (f"| {cond.label} | {_rng(rec['half_diagonal_m'])} | {_rng(rec['mass_kg'])} | "
           f"{overall['episodes']} | {100 * gsr:.1f} [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}] | "
           f"{100 * rec['not_lifted']:.1f} | {100 * rec['isr']:.1f} | {part_txt} |")
   return line, rec
+
+
+def pooled(stats: list[dict]) -> dict:
+  """Episodes, GSR and ISR (Wilson 95 % intervals) of several evaluations'
+  episodes taken together; `stats` are eval.json `overall` or per-category
+  records (each with episodes and gsr / isr values)."""
+  from second_grasp_jax.train import metrics
+  n = sum(int(s["episodes"]) for s in stats)
+  out = {"episodes": n}
+  for key in ("gsr", "isr"):
+    k = int(round(sum(s[key]["value"] * s["episodes"] for s in stats)))
+    out[key] = k / n if n else float("nan")
+    out[key + "_ci"] = list(metrics.wilson_interval(k, n))
+  return out
+
+
+def pooled_line(p: dict, n_parts: int) -> str:
+  """The pooled row of a split's table (`pooled`'s record)."""
+  lo, hi = p["gsr_ci"]
+  return (f"| pooled | - | - | {p['episodes']} | {100 * p['gsr']:.1f} "
+          f"[{100 * lo:.1f}, {100 * hi:.1f}] | - | {100 * p['isr']:.1f} | "
+          + " / ".join("-" * n_parts) + " |")
+
+
+def category_table(split_stats: list[dict]) -> tuple[list[str], dict]:
+  """Pooled GSR and ISR per category over several evaluations of one split:
+  Markdown lines and {category: pooled record}."""
+  cats = sorted({c for s in split_stats for c in s["per_category"]})
+  recs = {c: pooled([s["per_category"][c] for s in split_stats
+                     if c in s["per_category"]]) for c in cats}
+  lines = ["| category | episodes | GSR % | ISR % |", "|---|---|---|---|"]
+  for c, r in recs.items():
+    lines.append(f"| {c} | {r['episodes']} | {100 * r['gsr']:.1f} "
+                 f"[{100 * r['gsr_ci'][0]:.1f}, {100 * r['gsr_ci'][1]:.1f}] | "
+                 f"{100 * r['isr']:.1f} |")
+  return lines, recs
 
 
 def main():
@@ -120,58 +203,83 @@ def main():
   p.add_argument("--run", required=True, help="run folder whose rows are evaluated")
   p.add_argument("--policy", required=True, help="exported policy folder")
   p.add_argument("--out", required=True)
-  p.add_argument("--conditions", required=True, help="comma list of X or X:M")
+  p.add_argument("--conditions", default="", help="comma list of X, X:M, =X or =X:M")
+  p.add_argument("--paper", action="store_true",
+                 help="the paper's five sizes (=0.06,...,=0.15) and pooled rows")
   p.add_argument("--category", action="append", default=[],
                  help="evaluate only this category (repeatable); sizes need one")
-  p.add_argument("--split", default="test_unseen")
+  p.add_argument("--split", default="test_unseen", help="comma list of splits to tabulate")
   p.add_argument("--seeds", default="0,1")
   p.add_argument("--episodes", type=int, default=4)
   p.add_argument("--max-envs", type=int, default=64)
   p.add_argument("--collate-only", action="store_true")
   a = p.parse_args()
+  texts = [t for t in a.conditions.split(",") if t]
+  if a.paper:
+    texts += [f"={x:g}" for x in PAPER_EXTENTS]
+  if not texts:
+    p.error("give --conditions, --paper or both")
   conditions = []
-  for text in a.conditions.split(","):
+  for text in texts:
     try:
-      conditions.append((text.replace(":", "_m"), *parse_condition(text)))
+      conditions.append(parse_condition(text))
     except ValueError as e:
       p.error(str(e))
   errors = []
   if not a.collate_only:
-    for tag, x, m in conditions:
-      err = run_condition(a, tag, x, m)
+    for cond in conditions:
+      err = run_condition(a, cond)
       if err:
         print(err, file=sys.stderr, flush=True)
         errors.append(err)
-  sizes = (object_sizes(pathlib.Path(a.run), a.category[0], a.split)
-           if len(a.category) == 1 else [])
-  stats = {}
-  for tag, x, m in conditions:
-    path = pathlib.Path(a.out) / tag / "eval.json"
+  reports = {}
+  for cond in conditions:
+    path = pathlib.Path(a.out) / cond.tag / "eval.json"
     if path.exists():
-      stats[tag] = (json.load(open(path))["splits"].get(a.split), x, m)
-  parts = sorted({k.split(":", 1)[1] for s, _, _ in stats.values() if s
-                  for k in s["intent_parts"]})
-  lines = ["| condition (max_extent[:mass_scale]) | half diagonal (m) | mass (kg) | "
-           "episodes | GSR % | not lifted % | ISR % | GSR % by part: "
-           + " / ".join(parts) + " |", "|---|---|---|---|---|---|---|---|"]
-  records = []
-  for tag, (split_stats, x, m) in stats.items():
-    if not split_stats:
-      errors.append(f"{tag}: no {a.split} split in eval.json")
-      continue
-    line, rec = table_row(tag, split_stats, sizes, x, m, parts)
-    lines.append(line)
-    records.append(rec)
+      reports[cond] = json.load(open(path))["splits"]
+  paper = [c for c in conditions if c.fit and c.mass_scale == 1
+           and c.extent in PAPER_EXTENTS]
+  sections, tables = [], {}
+  for split in a.split.split(","):
+    sizes = (object_sizes(pathlib.Path(a.run), a.category[0], split)
+             if len(a.category) == 1 else [])
+    stats = {c: r.get(split) for c, r in reports.items()}
+    parts = sorted({k.split(":", 1)[1] for s in stats.values() if s
+                    for k in s["intent_parts"]})
+    lines = ["| condition (max_extent[:mass_scale]; =fit) | half diagonal (m) | mass (kg) | "
+             "episodes | GSR % | not lifted % | ISR % | GSR % by part: "
+             + " / ".join(parts) + " |", "|---|---|---|---|---|---|---|---|"]
+    records = []
+    for cond, split_stats in stats.items():
+      if not split_stats:
+        errors.append(f"{cond.tag}: no {split} split in eval.json")
+        continue
+      line, rec = table_row(cond, split_stats, sizes, parts)
+      lines.append(line)
+      records.append(rec)
+    table = {"rows": records}
+    done = [stats[c] for c in paper if stats.get(c)]
+    if a.paper and len(done) == len(PAPER_EXTENTS):
+      table["pooled"] = pooled([s["overall"] for s in done])
+      lines.append(pooled_line(table["pooled"], len(parts)))
+      cat_lines, table["pooled_per_category"] = category_table(done)
+      lines += ["", f"Pooled over the paper's five sizes, per category ({split}):", ""]
+      lines += cat_lines
+    elif a.paper:
+      errors.append(f"{split}: {len(done)} of the paper's {len(PAPER_EXTENTS)} sizes "
+                    "evaluated; no pooled row")
+    tables[split] = table
+    sections.append(f"## {split}\n\n" + "\n".join(lines) + "\n")
   out = pathlib.Path(a.out)
-  header = (f"Policy `{a.policy}` on `{a.run}`, split {a.split}"
+  header = (f"Policy `{a.policy}` on `{a.run}`"
             + (f", categories {', '.join(a.category)}" if a.category else "")
             + f"; seeds {a.seeds}, {a.episodes} episodes per row. Condition 0: "
-            "objects as made.\n\n")
-  io.write_text(out / "size_sweep.md", header + "\n".join(lines) + "\n")
+            "objects as made; =X: every object at an X m half diagonal.\n\n")
+  io.write_text(out / "size_sweep.md", header + "\n".join(sections))
   io.write_json(out / "size_sweep.json", {"policy": a.policy, "run": a.run,
-                                          "split": a.split, "categories": a.category,
-                                          "rows": records, "errors": errors})
-  print("\n".join(lines))
+                                          "splits": tables, "categories": a.category,
+                                          "errors": errors})
+  print("\n".join(sections))
   for err in errors:
     print("error:", err, file=sys.stderr)
   return 1 if errors else 0

@@ -529,6 +529,23 @@ def test_object_scales_repeat_each_row_scaled_about_the_origin(tmp_path, env):
   np.testing.assert_allclose(fb.mass[1], s_bar ** 3 * e.bank.mass[2], rtol=1e-5)
   with pytest.raises(ValueError, match="data.max_extent"):
     envs.load("ShadowLift", config_overrides={**SMALL, **dirs, "data.max_extent": -1.0})
+  # data.fit_extent: every object loads at exactly that half diagonal, the
+  # smaller one scaled up and the larger one down, at constant density
+  target = 0.5 * (extent["cube"] + extent["bar"])
+  sized = envs.load("ShadowLift", config_overrides={**SMALL, **dirs,
+                                                    "data.fit_extent": target})
+  s_cube, s_bar = target / extent["cube"], target / extent["bar"]
+  assert s_cube > 1 > s_bar
+  assert sized.row_names == [f"cube#0@x{s_cube:g}", f"bar#0@x{s_bar:g}",
+                             f"bar#1@x{s_bar:g}"]
+  real = e.bank.box_valid[0] > 0  # parked slots keep their size
+  np.testing.assert_allclose(sized.bank.box_half[0][real],
+                             s_cube * e.bank.box_half[0][real], rtol=1e-6)
+  np.testing.assert_allclose(sized.bank.mass[1], s_bar ** 3 * e.bank.mass[2], rtol=1e-5)
+  for bad_fit in ({"data.fit_extent": -0.1},
+                  {"data.fit_extent": 0.1, "data.max_extent": 0.1}):
+    with pytest.raises(ValueError, match="data.fit_extent"):
+      envs.load("ShadowLift", config_overrides={**SMALL, **dirs, **bad_fit})
   with pytest.raises(ValueError, match="randomize.max_scaled_extent"):
     envs.load("ShadowLift", config_overrides={**SMALL, **dirs,
                                               "randomize.max_scaled_extent": -1.0})

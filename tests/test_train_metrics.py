@@ -225,3 +225,6 @@ def test_conditions_name_what_departs_from_the_objects_as_made():
       "objects larger than 0.15 m (half diagonal) scaled down to it (eval.max_extent)",
       "every object at x0.8 size (eval.object_scale)", "masses x0.25 (eval.mass_scale)",
       "categories kettle only (eval.categories)"]
+  fit = train_config.load("cpu-smoke", ["eval.fit_extent=0.06"]).eval
+  assert evaluate.conditions(fit) == [
+      "every object scaled to a 0.06 m half diagonal (eval.fit_extent)"]

@@ -504,8 +504,13 @@ def test_eval_diagnosis_keys_set_size_mass_and_categories(monkeypatch, tmp_path)
   assert seen["randomize.object_scales"] == (0.6,)
   assert seen["data.max_extent"] == 0.15 and seen["randomize.max_scaled_extent"] == 0
   np.testing.assert_array_equal(rows, [1, 2, 3])  # object 0 (the mug) left out
+  assert seen["data.fit_extent"] == 0.0
   with pytest.raises(ValueError, match="eval.max_extent"):
     config.load("cpu-smoke", ["eval.max_extent=-0.1"])
+  with pytest.raises(ValueError, match="eval.fit_extent"):
+    config.load("cpu-smoke", ["eval.fit_extent=0.1", "eval.max_extent=0.15"])
+  assert envio.eval_overrides(config.load(
+      "cpu-smoke", ["eval.fit_extent=0.08"]))["data.fit_extent"] == 0.08
   bad = config.load("cpu-smoke", ["eval.categories=('teapot',)"])
   with pytest.raises(ValueError, match="teapot"):
     envio.eval_env(bad, dirs)

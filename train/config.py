@@ -168,6 +168,11 @@ def _base() -> dict[str, Any]:
           # scaled down to it first; 0.15 is the paper's protocol (objects
           # rescaled to 6-15 cm), 0 evaluates them as made.
           "max_extent": 0.0,
+          # > 0 (m): every object evaluated scaled, up or down, to exactly this
+          # half diagonal, e.g. one of the paper's DexGraspNet scale factors
+          # 0.06, 0.08, 0.10, 0.12, 0.15 (scripts/size_sweep.py --paper runs
+          # all five); exclusive with max_extent.
+          "fit_extent": 0.0,
           "categories": (),
           # The physics to evaluate under ("": the env's; "jax", "warp", or
           # "c": MuJoCo's C engine, the reference both MJX impls approximate).
@@ -329,3 +334,8 @@ def validate(cfg: cfglib.ConfigDict) -> None:
   if not cfg.eval.max_extent >= 0:
     raise ValueError(f"eval.max_extent {cfg.eval.max_extent!r}: needs metres >= 0 "
                      "(0: the objects as made)")
+  if not cfg.eval.fit_extent >= 0:
+    raise ValueError(f"eval.fit_extent {cfg.eval.fit_extent!r}: needs metres >= 0 "
+                     "(0: the objects as made)")
+  if cfg.eval.fit_extent > 0 and cfg.eval.max_extent > 0:
+    raise ValueError("eval.fit_extent and eval.max_extent: set one of them, not both")

@@ -107,7 +107,8 @@ def eval_overrides(cfg: cfglib.ConfigDict) -> dict[str, Any]:
   size, mass = float(ev.object_scale), float(ev.mass_scale)
   extra = {"randomize.mass_scale": (mass, mass), "randomize.object_scales": (size,),
            "randomize.max_scaled_extent": 0.0, "randomize.pseudo_pose_reset": 0.0,
-           "randomize.part_weights": (), "data.max_extent": float(ev.max_extent)}
+           "randomize.part_weights": (), "data.max_extent": float(ev.max_extent),
+           "data.fit_extent": float(ev.fit_extent)}
   if ev.impl:
     extra["impl"] = str(ev.impl)
   return extra
@@ -124,7 +125,8 @@ def eval_env(cfg: cfglib.ConfigDict, dirs: Mapping[str, pathlib.Path]):
   diagnosis, `eval.object_scale` / `eval.mass_scale` (default 1) evaluate every
   object at one uniform size (mass x s^3 with it) / one mass factor,
   `eval.max_extent` (m, default 0: off) scales the objects larger than that
-  half diagonal down to it (the paper's protocol: 0.15), and
+  half diagonal down to it (the paper's protocol: 0.15), `eval.fit_extent`
+  (m, default 0: off) scales every object to exactly that half diagonal, and
   `eval.categories` (default: all) keeps only those categories' rows;
   `eval.impl` (default: the env's) picks the physics, e.g. "c" for MuJoCo's C
   engine (envs/physics_c.py).

@@ -418,6 +418,9 @@ def conditions(ev) -> list[str]:
   if float(ev.max_extent) > 0:
     out.append(f"objects larger than {float(ev.max_extent):g} m (half diagonal) "
                "scaled down to it (eval.max_extent)")
+  if float(ev.fit_extent) > 0:
+    out.append(f"every object scaled to a {float(ev.fit_extent):g} m half diagonal "
+               "(eval.fit_extent)")
   if float(ev.object_scale) != 1.0:
     out.append(f"every object at x{float(ev.object_scale):g} size (eval.object_scale)")
   if float(ev.mass_scale) != 1.0:

@@ -142,12 +142,24 @@ def _pct(v) -> str:
   return "-" if v is None else f"{100 * v:.1f}"
 
 
+def part_rates(intent_parts: dict) -> dict[str, float]:
+  """GSR per requested part name, pooled over categories by episodes: eval.json's
+  `intent_parts` is keyed "category:part", and a mug's and a kettle's handle
+  rows both count toward "handle"."""
+  n, k = {}, {}
+  for key, v in intent_parts.items():
+    part = key.split(":", 1)[1]
+    n[part] = n.get(part, 0) + v["episodes"]
+    k[part] = k.get(part, 0.0) + v["gsr"] * v["episodes"]
+  return {p: k[p] / n[p] for p in n if n[p]}
+
+
 def table_row(cond: Condition, split_stats, sizes, parts):
   """One Markdown row and its JSON record from an eval.json split."""
   overall = split_stats["overall"]
   hd, mass = as_evaluated(sizes, cond) if sizes else ([], [])
   gsr, ci = overall["gsr"]["value"], overall["gsr"]["ci"]
-  by_part = {k.split(":", 1)[1]: v["gsr"] for k, v in split_stats["intent_parts"].items()}
+  by_part = part_rates(split_stats["intent_parts"])
   rec = dict(condition=cond.tag, max_extent=0.0 if cond.fit else cond.extent,
              fit_extent=cond.extent if cond.fit else 0.0, mass_scale=cond.mass_scale,
              episodes=overall["episodes"], gsr=gsr, gsr_ci=ci,

@@ -41,13 +41,21 @@ def test_as_evaluated_scales_only_larger_objects_at_constant_density():
 def test_table_row_reads_an_eval_split():
   split = {"overall": {"episodes": 8, "gsr": {"value": 0.5, "ci": [0.2, 0.8]},
                        "isr": {"value": 0.25}, "outcomes": {"not_lifted": 0.375}},
-           "intent_parts": {"kettle:body": {"gsr": 0.75}, "kettle:lid": {"gsr": 0.25}}}
+           "intent_parts": {"kettle:body": {"gsr": 0.75, "episodes": 4},
+                            "kettle:lid": {"gsr": 0.25, "episodes": 4}}}
   line, rec = size_sweep.table_row(size_sweep.Condition(0.15, 2.0), split, [(0.2, 1.0)],
                                    ["body", "handle", "lid"])
   assert line == ("| 0.15:2 | 0.15-0.15 | 0.844-0.844 | 8 | 50.0 [20.0, 80.0] | "
                   "37.5 | 25.0 | 75.0 / - / 25.0 |")
   assert rec["gsr_by_part"] == {"body": 0.75, "handle": None, "lid": 0.25}
   assert (rec["max_extent"], rec["fit_extent"]) == (0.15, 0.0)
+
+
+def test_part_rates_pool_one_part_over_categories():
+  got = size_sweep.part_rates({"mug:handle": {"gsr": 1.0, "episodes": 6},
+                               "kettle:handle": {"gsr": 0.0, "episodes": 2},
+                               "kettle:lid": {"gsr": 0.5, "episodes": 2}})
+  assert got == {"handle": 0.75, "lid": 0.5}
 
 
 def test_pooled_counts_episodes_across_sizes_and_categories():

@@ -237,6 +237,7 @@ def main():
       conditions.append(parse_condition(text))
     except ValueError as e:
       p.error(str(e))
+  conditions = list(dict.fromkeys(conditions))  # --paper beside "=0.06": once each
   errors = []
   if not a.collate_only:
     for cond in conditions:

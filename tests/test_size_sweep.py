@@ -95,3 +95,29 @@ def test_object_sizes_leaves_out_an_unreadable_object(tmp_path, capsys):
   np.testing.assert_allclose(sizes, [(0.25, 1.5)])  # padding vertex unused
   err = capsys.readouterr().err
   assert "kettle_0001" in err and "kettle_0002" in err and "mug_0000" not in err
+
+
+def test_collate_only_pools_the_paper_sizes(tmp_path, monkeypatch):
+  import json
+  rec = lambda n, g, i: {"episodes": n, "gsr": {"value": g, "ci": [0.0, 1.0]},
+                         "isr": {"value": i}, "outcomes": {"not_lifted": 1 - g}}
+  for x, g in zip(size_sweep.PAPER_EXTENTS, (1.0, 1.0, 1.0, 0.5, 0.0)):
+    d = tmp_path / size_sweep.Condition(x, 1.0, True).tag
+    d.mkdir()
+    split = {"overall": rec(4, g, g / 2), "per_category": {"can": rec(4, g, g / 2)},
+             "intent_parts": {"can:body": {"gsr": g, "episodes": 4}}}
+    (d / "eval.json").write_text(json.dumps({"splits": {"train": split}}))
+  # "=0.06" beside --paper is one condition, not a sixth size
+  monkeypatch.setattr("sys.argv", ["size_sweep.py", "--run", str(tmp_path), "--policy", "P",
+                                   "--out", str(tmp_path), "--paper", "--conditions", "=0.06",
+                                   "--split", "train", "--collate-only"])
+  assert size_sweep.main() == 0
+  out = json.loads((tmp_path / "size_sweep.json").read_text())
+  table = out["splits"]["train"]
+  assert [r["condition"] for r in table["rows"]] == [
+      "fit0.06", "fit0.08", "fit0.1", "fit0.12", "fit0.15"]
+  assert table["pooled"]["episodes"] == 20
+  assert table["pooled"]["gsr"] == pytest.approx(14 / 20)
+  assert table["pooled_per_category"]["can"]["isr"] == pytest.approx(7 / 20)
+  md = (tmp_path / "size_sweep.md").read_text()
+  assert "| pooled | - | - | 20 | 70.0 [" in md and "| can | 20 | 70.0 [" in md

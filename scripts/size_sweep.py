@@ -9,7 +9,9 @@ instead: every object scaled, up or down, to exactly X. One `second-grasp
 eval --policy` per condition; its eval.json/md land in OUT/<condition>/ (":"
 written "_m", "=" written "fit", e.g. OUT/0.15_m2/, OUT/fit0.06/; written
 last, so a sweep that is stopped resumes: conditions with an eval.json are
-skipped, and one that fails is reported and the rest still run). Then one
+skipped, and one that fails is reported and the rest still run; an
+`eval.json.gz` in its place, as the results under docs/ are stored, counts
+the same). Then one
 table per split: OUT/size_sweep.md and .json, the objects' half diagonals
 and masses as evaluated (`envs.object_bank.half_diagonal` over the convex
 pieces, masses from the object records; with one `--category`), GSR with its
@@ -33,6 +35,7 @@ Usage (the eighteenth session's kettle table, docs/benchmarks/train.md):
 """
 import argparse
 import glob
+import gzip
 import json
 import pathlib
 import subprocess
@@ -107,11 +110,20 @@ def as_evaluated(sizes, cond: Condition):
   return hd * f, mass * f ** 3 * cond.mass_scale
 
 
+def read_report(folder: pathlib.Path) -> dict | None:
+  """The eval.json of a condition's folder, or its gzipped copy; None if neither."""
+  for name, opener in (("eval.json", open), ("eval.json.gz", gzip.open)):
+    if (folder / name).exists():
+      with opener(folder / name, "rt") as f:
+        return json.load(f)
+  return None
+
+
 def run_condition(a, cond: Condition) -> str:
   """Runs one evaluation into OUT/<tag>/; returns '' or an error line."""
   tag = cond.tag
   dest = pathlib.Path(a.out) / tag
-  if (dest / "eval.json").exists():
+  if read_report(dest) is not None:
     print(f"[{tag}] done already: {dest}", flush=True)
     return ""
   cats = "(" + "".join(f"'{c}'," for c in a.category) + ")"
@@ -247,9 +259,9 @@ def main():
         errors.append(err)
   reports = {}
   for cond in conditions:
-    path = pathlib.Path(a.out) / cond.tag / "eval.json"
-    if path.exists():
-      reports[cond] = json.load(open(path))["splits"]
+    report = read_report(pathlib.Path(a.out) / cond.tag)
+    if report is not None:
+      reports[cond] = report["splits"]
   paper = [c for c in conditions if c.fit and c.mass_scale == 1
            and c.extent in PAPER_EXTENTS]
   sections, tables = [], {}

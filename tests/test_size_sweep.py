@@ -98,6 +98,7 @@ def test_object_sizes_leaves_out_an_unreadable_object(tmp_path, capsys):
 
 
 def test_collate_only_pools_the_paper_sizes(tmp_path, monkeypatch):
+  import gzip
   import json
   rec = lambda n, g, i: {"episodes": n, "gsr": {"value": g, "ci": [0.0, 1.0]},
                          "isr": {"value": i}, "outcomes": {"not_lifted": 1 - g}}
@@ -106,7 +107,12 @@ def test_collate_only_pools_the_paper_sizes(tmp_path, monkeypatch):
     d.mkdir()
     split = {"overall": rec(4, g, g / 2), "per_category": {"can": rec(4, g, g / 2)},
              "intent_parts": {"can:body": {"gsr": g, "episodes": 4}}}
-    (d / "eval.json").write_text(json.dumps({"splits": {"train": split}}))
+    text = json.dumps({"splits": {"train": split}})
+    if x == 0.15:  # stored gzipped, as under docs/results/
+      with gzip.open(d / "eval.json.gz", "wt") as f:
+        f.write(text)
+    else:
+      (d / "eval.json").write_text(text)
   # "=0.06" beside --paper is one condition, not a sixth size
   monkeypatch.setattr("sys.argv", ["size_sweep.py", "--run", str(tmp_path), "--policy", "P",
                                    "--out", str(tmp_path), "--paper", "--conditions", "=0.06",

@@ -222,6 +222,41 @@ def category_table(split_stats: list[dict]) -> tuple[list[str], dict]:
   return lines, recs
 
 
+def split_table(split: str, reports: dict, sizes, paper: list | None,
+                errors: list[str]) -> tuple[list[str], dict]:
+  """One split's Markdown lines and JSON table: a row per condition in
+  `reports` ({Condition: eval.json "splits"}), and with `paper` (the paper's
+  conditions; None: no pooling) the pooled row and per-category table once
+  all five sizes are in. Problems are appended to `errors`."""
+  stats = {c: r.get(split) for c, r in reports.items()}
+  parts = sorted({k.split(":", 1)[1] for s in stats.values() if s
+                  for k in s["intent_parts"]})
+  lines = ["| condition (max_extent[:mass_scale]; =fit) | half diagonal (m) | mass (kg) | "
+           "episodes | GSR % | not lifted % | ISR % | GSR % by part: "
+           + " / ".join(parts) + " |", "|---|---|---|---|---|---|---|---|"]
+  records = []
+  for cond, split_stats in stats.items():
+    if not split_stats:
+      errors.append(f"{cond.tag}: no {split} split in eval.json")
+      continue
+    line, rec = table_row(cond, split_stats, sizes, parts)
+    lines.append(line)
+    records.append(rec)
+  table = {"rows": records}
+  if paper is None:
+    return lines, table
+  done = [stats[c] for c in paper if stats.get(c)]
+  if len(done) < len(PAPER_EXTENTS):
+    errors.append(f"{split}: {len(done)} of the paper's {len(PAPER_EXTENTS)} sizes "
+                  "evaluated; no pooled row")
+    return lines, table
+  table["pooled"] = pooled([s["overall"] for s in done])
+  lines.append(pooled_line(table["pooled"], len(parts)))
+  cat_lines, table["pooled_per_category"] = category_table(done)
+  lines += ["", f"Pooled over the paper's five sizes, per category ({split}):", ""]
+  return lines + cat_lines, table
+
+
 def main():
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument("--run", required=True, help="run folder whose rows are evaluated")
@@ -268,32 +303,8 @@ def main():
   for split in a.split.split(","):
     sizes = (object_sizes(pathlib.Path(a.run), a.category[0], split)
              if len(a.category) == 1 else [])
-    stats = {c: r.get(split) for c, r in reports.items()}
-    parts = sorted({k.split(":", 1)[1] for s in stats.values() if s
-                    for k in s["intent_parts"]})
-    lines = ["| condition (max_extent[:mass_scale]; =fit) | half diagonal (m) | mass (kg) | "
-             "episodes | GSR % | not lifted % | ISR % | GSR % by part: "
-             + " / ".join(parts) + " |", "|---|---|---|---|---|---|---|---|"]
-    records = []
-    for cond, split_stats in stats.items():
-      if not split_stats:
-        errors.append(f"{cond.tag}: no {split} split in eval.json")
-        continue
-      line, rec = table_row(cond, split_stats, sizes, parts)
-      lines.append(line)
-      records.append(rec)
-    table = {"rows": records}
-    done = [stats[c] for c in paper if stats.get(c)]
-    if a.paper and len(done) == len(PAPER_EXTENTS):
-      table["pooled"] = pooled([s["overall"] for s in done])
-      lines.append(pooled_line(table["pooled"], len(parts)))
-      cat_lines, table["pooled_per_category"] = category_table(done)
-      lines += ["", f"Pooled over the paper's five sizes, per category ({split}):", ""]
-      lines += cat_lines
-    elif a.paper:
-      errors.append(f"{split}: {len(done)} of the paper's {len(PAPER_EXTENTS)} sizes "
-                    "evaluated; no pooled row")
-    tables[split] = table
+    lines, tables[split] = split_table(split, reports, sizes, paper if a.paper else None,
+                                       errors)
     sections.append(f"## {split}\n\n" + "\n".join(lines) + "\n")
   out = pathlib.Path(a.out)
   header = (f"Policy `{a.policy}` on `{a.run}`"
